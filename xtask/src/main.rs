@@ -1,0 +1,77 @@
+//! `cargo xtask`: the biped-nmpc runner.
+//!
+//! One binary, one `match` over subcommands (rust-analyzer's xtask pattern).
+//! Only this runner (and walker-sim's scenario loader) reads or writes files.
+
+#![allow(missing_docs)]
+
+mod model_cmd;
+mod reference_cmd;
+mod test_cmd;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "cargo xtask", about = "biped-nmpc runner", version)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Print D, H, G, J, J̇θ̇, joint points, SSP/DSP accelerations and the impact map at a state.
+    Model(model_cmd::Args),
+    /// Sample the reference gait of a scenario (CSV).
+    Reference(reference_cmd::Args),
+    /// Run the whole test suite (adds the NLopt backend when CMake is available).
+    Test(test_cmd::Args),
+}
+
+/// Error of a subcommand: message and exit code.
+#[derive(Debug)]
+pub struct CmdError {
+    pub code: u8,
+    pub msg: String,
+}
+
+impl CmdError {
+    /// Bad user input: exit code 2.
+    pub fn usage(msg: impl Into<String>) -> Self {
+        Self {
+            code: 2,
+            msg: msg.into(),
+        }
+    }
+    /// A failure while running: exit code 1.
+    pub fn failed(msg: impl Into<String>) -> Self {
+        Self {
+            code: 1,
+            msg: msg.into(),
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    let res = match cli.cmd {
+        Cmd::Model(a) => model_cmd::run(a),
+        Cmd::Reference(a) => reference_cmd::run(a),
+        Cmd::Test(a) => test_cmd::run(a),
+    };
+    match res {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", e.msg);
+            ExitCode::from(e.code)
+        }
+    }
+}
