@@ -1,0 +1,255 @@
+//! The `OptimizerBackend` trait and the types every backend shares: settings
+//! enum, caller-owned iterate (warm start), report and status.
+
+use crate::ocp::Ocp;
+use crate::settings::{invalid, SettingsError};
+use crate::{Vec10, Vec5};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Outcome of a solve that ran to an end (an `Ok` report).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[non_exhaustive]
+pub enum SolveStatus {
+    /// Primal and dual residuals below tolerance.
+    Converged,
+    /// Real-time iteration: the configured number of SQP steps was taken
+    /// (the residuals are reported but not required to be small).
+    RealTimeIteration,
+    /// The iteration cap was hit; the best iterate is returned.
+    MaxIterations,
+    /// The wall-time budget was hit; the best iterate is returned.
+    TimeLimit,
+    /// The (linearized) constraints cannot be satisfied.
+    Infeasible,
+    /// The solver failed numerically (non-finite values, failed factorization,
+    /// no progress); the iterate is not to be trusted.
+    NumericalFailure,
+}
+
+impl SolveStatus {
+    /// Whether the returned iterate may be applied to the plant.
+    pub fn is_usable(self) -> bool {
+        matches!(
+            self,
+            SolveStatus::Converged
+                | SolveStatus::RealTimeIteration
+                | SolveStatus::MaxIterations
+                | SolveStatus::TimeLimit
+        )
+    }
+
+    /// Lower-case name used in logs.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SolveStatus::Converged => "converged",
+            SolveStatus::RealTimeIteration => "rti",
+            SolveStatus::MaxIterations => "max_iterations",
+            SolveStatus::TimeLimit => "time_limit",
+            SolveStatus::Infeasible => "infeasible",
+            SolveStatus::NumericalFailure => "numerical_failure",
+        }
+    }
+}
+
+/// A failure that stops a solve before it can report (invalid input, a
+/// backend that is not compiled in, dimension mismatch).
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum SolveError {
+    /// The problem or the iterate is malformed.
+    #[error("invalid problem: {0}")]
+    InvalidProblem(String),
+    /// The backend is not available in this build.
+    #[error("backend `{name}` is not built: {hint}")]
+    NotBuilt {
+        /// Backend name.
+        name: &'static str,
+        /// How to enable it.
+        hint: &'static str,
+    },
+    /// A numerical failure before any usable iterate existed.
+    #[error("numerical failure: {0}")]
+    Numerical(String),
+}
+
+/// Time spent in each phase of a solve [s] (thread CPU time is not used:
+/// wall-clock `Instant`, so steal shows; see docs/benchmarks.md).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PhaseTimes {
+    /// Rollouts and stage linearizations (model, RK4, sensitivities).
+    pub linearize: f64,
+    /// QP (or NLP subproblem) solves, including matrix assembly.
+    pub qp: f64,
+    /// Merit-function line search (trial rollouts).
+    pub line_search: f64,
+    /// The whole `solve` call.
+    pub total: f64,
+}
+
+/// A named constraint violation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Violation {
+    /// E.g. `q3 upper, stage 7`, `tau2 lower, stage 0`, `dynamics x4, stage 3`.
+    pub name: String,
+    /// Amount by which the constraint is violated (> 0).
+    pub amount: f64,
+}
+
+/// What a solve reports (the same meaning for every backend).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolveReport {
+    /// Outcome.
+    pub status: SolveStatus,
+    /// Outer iterations (SQP steps, or NLopt objective evaluations for SLSQP).
+    pub iterations: usize,
+    /// QP interior-point iterations summed over the solve (0 if not applicable).
+    pub qp_iterations: usize,
+    /// Objective value of the returned iterate.
+    pub cost: f64,
+    /// Largest violation of any constraint (limits and, for multiple shooting,
+    /// dynamics continuity) at the returned iterate.
+    pub max_violation: f64,
+    /// Scaled KKT stationarity residual of the returned iterate (NaN if not available).
+    pub kkt_residual: f64,
+    /// Wall time of the solve [s].
+    pub solve_time: f64,
+    /// Model function evaluations (stage integrations, each with or without sensitivities).
+    pub function_evals: usize,
+    /// Per-phase times.
+    pub times: PhaseTimes,
+    /// The worst violations by name (at most 5), largest first.
+    pub worst_violations: Vec<Violation>,
+}
+
+impl SolveReport {
+    /// An empty report with a status.
+    pub fn new(status: SolveStatus) -> Self {
+        Self {
+            status,
+            iterations: 0,
+            qp_iterations: 0,
+            cost: f64::NAN,
+            max_violation: f64::NAN,
+            kkt_residual: f64::NAN,
+            solve_time: 0.0,
+            function_evals: 0,
+            times: PhaseTimes::default(),
+            worst_violations: Vec::new(),
+        }
+    }
+}
+
+/// The primal-dual iterate, owned by the caller and reused between ticks
+/// (warm start). Backends read it as the initial guess and overwrite it with
+/// their solution.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Iterate {
+    /// Free torques τ_0..τ_{Nc−1} (actuator torques, labels of their interval).
+    pub u: Vec<Vec5>,
+    /// Predicted states x_1..x_Np (x = (θ, θ̇), labels of their node).
+    pub x: Vec<Vec10>,
+    /// Multipliers of the dynamics (length Np; zero if unknown).
+    pub lambda_dyn: Vec<Vec10>,
+    /// Whether `u` and `x` hold a previous solution.
+    pub valid: bool,
+}
+
+impl Iterate {
+    /// Whether the iterate fits the problem dimensions.
+    pub fn fits(&self, ocp: &Ocp) -> bool {
+        self.valid && self.u.len() == ocp.nc() && self.x.len() == ocp.np()
+    }
+
+    /// Shift by one control interval for the next tick: drop the first input
+    /// and state, repeat the last ones. Multipliers shift the same way.
+    pub fn shift(&mut self) {
+        if !self.valid {
+            return;
+        }
+        fn shift_vec<T: Copy>(v: &mut [T]) {
+            if v.len() > 1 {
+                v.rotate_left(1);
+                let n = v.len();
+                v[n - 1] = v[n - 2];
+            }
+        }
+        shift_vec(&mut self.u);
+        shift_vec(&mut self.x);
+        shift_vec(&mut self.lambda_dyn);
+    }
+
+    /// Forget the iterate (after a failure, so it never sticks to later ticks).
+    pub fn invalidate(&mut self) {
+        self.valid = false;
+    }
+}
+
+/// A pluggable optimizer: solves one [`Ocp`] from the caller's [`Iterate`].
+///
+/// Object-safe and f64-concrete. A backend owns its settings (immutable) and
+/// its workspace (sized at first use, reused every tick). It never panics on
+/// numerical trouble: non-convergence is a [`SolveStatus`] in an `Ok`
+/// report, and a non-finite value never ends as `Converged`.
+pub trait OptimizerBackend {
+    /// Short name (`"sqp"`, `"slsqp"`, `"riccati"`).
+    fn name(&self) -> &'static str;
+
+    /// Solve `ocp` starting from `iterate`, writing the solution back into it.
+    ///
+    /// # Errors
+    /// [`SolveError`] for malformed input; everything else is a status.
+    fn solve(&mut self, ocp: &Ocp, iterate: &mut Iterate) -> Result<SolveReport, SolveError>;
+
+    /// Drop any internal state carried between solves (e.g. after a failure).
+    fn reset(&mut self) {}
+}
+
+/// Backend choice, with its settings (the scenario's `solver` field).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum BackendSettings {
+    /// IPOPT-like SQP with clarabel QP subproblems.
+    Sqp(crate::sqp::SqpSettings),
+    /// NLopt SLSQP (single shooting), standing in for fmincon.
+    Slsqp(crate::slsqp::SlsqpSettings),
+}
+
+impl BackendSettings {
+    /// Name of the chosen backend.
+    pub fn name(&self) -> &'static str {
+        match self {
+            BackendSettings::Sqp(_) => "sqp",
+            BackendSettings::Slsqp(_) => "slsqp",
+        }
+    }
+
+    /// Validate the backend's settings.
+    ///
+    /// # Errors
+    /// Names the bad field.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        match self {
+            BackendSettings::Sqp(s) => s.validate(),
+            BackendSettings::Slsqp(s) => s.validate(),
+        }
+    }
+
+    /// Build the backend.
+    ///
+    /// # Errors
+    /// [`SolveError::NotBuilt`] when the backend is not compiled in.
+    pub fn build(&self) -> Result<Box<dyn OptimizerBackend>, SolveError> {
+        match self {
+            BackendSettings::Sqp(s) => Ok(Box::new(crate::sqp::SqpBackend::new(s.clone()))),
+            BackendSettings::Slsqp(s) => crate::slsqp::build(s.clone()),
+        }
+    }
+}
+
+pub(crate) fn check_positive(field: &str, v: f64) -> Result<(), SettingsError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, format!("must be a finite number > 0, got {v}")))
+    }
+}

@@ -1,0 +1,253 @@
+//! The NMPC controller on top of a backend: builds each tick's [`Ocp`] from
+//! the reference's mode schedule, warm-starts the caller-owned iterate, and
+//! always returns a usable torque.
+
+use crate::backend::{Iterate, OptimizerBackend, SolveError, SolveReport, SolveStatus};
+use crate::ocp::{Ocp, StageSpec};
+use crate::prediction::split;
+use crate::settings::{NmpcSettings, SettingsError, TorqueReference};
+use crate::{Vec10, Vec5};
+use biped_model::{generalized_to_actuator, BipedModel, Phase};
+use thiserror::Error;
+
+/// One point of a reference gait, in the labels of its step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RefPoint {
+    /// θ_d.
+    pub theta: Vec5,
+    /// θ̇_d.
+    pub thetadot: Vec5,
+    /// θ̈_d.
+    pub thetaddot: Vec5,
+    /// Contact phase.
+    pub phase: Phase,
+}
+
+/// What the controller needs to know of a reference gait.
+pub trait HorizonReference {
+    /// The reference of step `step` at time `t` (extrapolated past the step's
+    /// scheduled end while its touchdown has not happened).
+    fn point(&self, step: usize, t: f64) -> RefPoint;
+    /// The scheduled touchdown that ends step `step` (`None` after the last step).
+    fn touchdown(&self, step: usize) -> Option<f64>;
+}
+
+/// A controller construction error.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum ControllerError {
+    /// Invalid settings.
+    #[error(transparent)]
+    Settings(#[from] SettingsError),
+    /// The backend cannot be built.
+    #[error(transparent)]
+    Backend(#[from] SolveError),
+}
+
+/// What one control tick returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControlOutput {
+    /// Actuator torque to apply (always finite and within the limits).
+    pub tau: Vec5,
+    /// Status of the solve (`NumericalFailure` also when the solve errored).
+    pub status: SolveStatus,
+    /// The backend's report (None if the solve returned an error).
+    pub report: Option<SolveReport>,
+    /// Whether `tau` is a fallback (shifted previous plan or reference torque).
+    pub fallback: bool,
+    /// Error message of a failed solve.
+    pub error: Option<String>,
+    /// Whether the iterate was warm (a shifted previous solution).
+    pub warm: bool,
+}
+
+/// The NMPC controller.
+pub struct NmpcController {
+    settings: NmpcSettings,
+    backend: Box<dyn OptimizerBackend>,
+    ocp: Ocp,
+    iterate: Iterate,
+    /// label epoch (step index) of each input and each node of the iterate
+    input_epochs: Vec<usize>,
+    node_epochs: Vec<usize>,
+    new_input_epochs: Vec<usize>,
+    new_node_epochs: Vec<usize>,
+    last_plan: Option<(usize, Vec<Vec5>, Vec<usize>)>,
+}
+
+impl NmpcController {
+    /// Build a controller for the nominal `model`.
+    ///
+    /// # Errors
+    /// Invalid settings, or a backend that is not built.
+    pub fn new(model: BipedModel, settings: NmpcSettings) -> Result<Self, ControllerError> {
+        settings.validate()?;
+        let backend = settings.solver.build()?;
+        Ok(Self::with_backend(model, settings, backend))
+    }
+
+    /// Build with an explicit backend object (settings are still validated by the caller).
+    pub fn with_backend(model: BipedModel, settings: NmpcSettings, backend: Box<dyn OptimizerBackend>) -> Self {
+        let ocp = Ocp::from_settings(model, &settings);
+        Self {
+            settings,
+            backend,
+            ocp,
+            iterate: Iterate::default(),
+            input_epochs: Vec::new(),
+            node_epochs: Vec::new(),
+            new_input_epochs: Vec::new(),
+            new_node_epochs: Vec::new(),
+            last_plan: None,
+        }
+    }
+
+    /// Settings.
+    pub fn settings(&self) -> &NmpcSettings {
+        &self.settings
+    }
+
+    /// The backend's name.
+    pub fn backend_name(&self) -> &'static str {
+        self.backend.name()
+    }
+
+    /// The OCP of the last tick.
+    pub fn ocp(&self) -> &Ocp {
+        &self.ocp
+    }
+
+    /// The iterate after the last tick.
+    pub fn iterate(&self) -> &Iterate {
+        &self.iterate
+    }
+
+    /// Torque reference of a reference point (spec Section 11).
+    pub fn torque_reference(&self, r: &RefPoint) -> Vec5 {
+        let m = &self.ocp.model;
+        let z = Vec5::zeros();
+        match self.settings.torque_reference {
+            TorqueReference::Zero => z,
+            TorqueReference::GravityCompensation => match r.phase {
+                Phase::Ssp => generalized_to_actuator(&m.gravity_vector(&r.theta)),
+                Phase::Dsp => m.inverse_dynamics_dsp_min_norm(&r.theta, &z, &z).0,
+            },
+            TorqueReference::InverseDynamics => match r.phase {
+                Phase::Ssp => {
+                    generalized_to_actuator(&m.inverse_dynamics_ssp(&r.theta, &r.thetadot, &r.thetaddot))
+                }
+                Phase::Dsp => m.inverse_dynamics_dsp_min_norm(&r.theta, &r.thetadot, &r.thetaddot).0,
+            },
+        }
+    }
+
+    /// Fill the OCP of the tick at time `t`, with the plant in step `step`
+    /// (its labels) at state `x0`.
+    pub fn build_ocp(&mut self, t: f64, step: usize, x0: &Vec10, reference: &dyn HorizonReference) {
+        let (np, nc, dt) = (self.settings.horizon.np, self.settings.horizon.nc, self.settings.horizon.dt);
+        self.ocp.t0 = t;
+        self.ocp.x0 = *x0;
+        self.new_input_epochs.clear();
+        self.new_node_epochs.clear();
+        let mut epoch = step;
+        let mut td = reference.touchdown(epoch);
+        // a touchdown that is already due (late) is not predicted: the
+        // reference pushes the foot down until the plant touches
+        if matches!(td, Some(v) if v <= t + 0.5 * dt) {
+            td = None;
+        }
+        for j in 0..np {
+            let tj = t + j as f64 * dt;
+            let mut impact = false;
+            if j >= 1 {
+                if let Some(v) = td {
+                    if tj >= v - 0.5 * dt {
+                        impact = true;
+                        epoch += 1;
+                        td = reference.touchdown(epoch);
+                    }
+                }
+            }
+            let mid = reference.point(epoch, tj + 0.5 * dt);
+            // the node at the end of this stage is pre-impact: labels of `epoch`
+            let end = reference.point(epoch, tj + dt);
+            self.ocp.stages[j] = StageSpec { phase: mid.phase, impact_at_start: impact, theta_ref: end.theta };
+            self.new_node_epochs.push(epoch);
+            if j < nc {
+                self.ocp.tau_ref[j] = self.torque_reference(&mid);
+                self.new_input_epochs.push(epoch);
+            }
+        }
+    }
+
+    /// One control tick: build the OCP, warm-start, solve, and return a safe torque.
+    pub fn control(&mut self, t: f64, step: usize, x0: &Vec10, reference: &dyn HorizonReference) -> ControlOutput {
+        self.build_ocp(t, step, x0, reference);
+        // warm start: shift the previous solution, keep what has the right labels
+        let mut warm = false;
+        if self.iterate.fits(&self.ocp) {
+            self.iterate.shift();
+            let shift = |v: &mut Vec<usize>| {
+                if v.len() > 1 {
+                    v.rotate_left(1);
+                    let n = v.len();
+                    v[n - 1] = v[n - 2];
+                }
+            };
+            shift(&mut self.input_epochs);
+            shift(&mut self.node_epochs);
+            let inputs_ok = self.input_epochs == self.new_input_epochs;
+            let nodes_ok = self.node_epochs == self.new_node_epochs;
+            if !inputs_ok {
+                for i in 0..self.ocp.nc() {
+                    if self.input_epochs.get(i) != Some(&self.new_input_epochs[i]) {
+                        self.iterate.u[i] = self.ocp.clip_tau(&self.ocp.tau_ref[i]);
+                    }
+                }
+            }
+            if !nodes_ok || !inputs_ok {
+                let mut ws = crate::prediction::PredictionWorkspace::new(&self.ocp.model);
+                let mut xs = vec![Vec10::zeros(); self.ocp.np()];
+                if self.ocp.rollout(&mut ws, &self.iterate.u, &mut xs).is_ok() {
+                    self.iterate.x = xs;
+                    self.iterate.lambda_dyn.iter_mut().for_each(|l| *l = Vec10::zeros());
+                } else {
+                    self.iterate.invalidate();
+                }
+            }
+            warm = self.iterate.valid;
+        }
+        self.input_epochs.clone_from(&self.new_input_epochs);
+        self.node_epochs.clone_from(&self.new_node_epochs);
+        let result = self.backend.solve(&self.ocp, &mut self.iterate);
+        let (status, report, error) = match result {
+            Ok(r) => (r.status, Some(r), None),
+            Err(e) => (SolveStatus::NumericalFailure, None, Some(e.to_string())),
+        };
+        let usable = status.is_usable()
+            && self.iterate.u.first().is_some_and(|u| u.iter().all(|v| v.is_finite()))
+            && report.as_ref().is_some_and(|r| r.cost.is_finite());
+        if usable {
+            let tau = self.ocp.clip_tau(&self.iterate.u[0]);
+            self.last_plan = Some((0, self.iterate.u.clone(), self.input_epochs.clone()));
+            ControlOutput { tau, status, report, fallback: false, error, warm }
+        } else {
+            // fallback: the previous plan shifted (if its labels still match), else the reference torque
+            let tau = match &mut self.last_plan {
+                Some((used, plan, epochs)) if *used + 1 < plan.len() && epochs[*used + 1] == step => {
+                    *used += 1;
+                    self.ocp.clip_tau(&plan[*used])
+                }
+                _ => self.ocp.clip_tau(&self.ocp.tau_ref[0]),
+            };
+            self.iterate.invalidate();
+            self.backend.reset();
+            ControlOutput { tau, status, report, fallback: true, error, warm }
+        }
+    }
+
+    /// Predicted joint angles of the current plan (for logging).
+    pub fn predicted_angles(&self) -> Vec<Vec5> {
+        self.iterate.x.iter().map(|x| split(x).0).collect()
+    }
+}

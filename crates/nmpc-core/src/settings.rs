@@ -1,0 +1,214 @@
+//! Controller settings: horizon, weights, limits, integrator, torque reference
+//! and the backend choice. Serde/RON, validated with errors that name the field.
+
+use crate::backend::BackendSettings;
+use crate::{Mat5, Vec5};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// An invalid controller setting. The message names the field.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum SettingsError {
+    /// A field has an invalid value.
+    #[error("`{field}`: {reason}")]
+    Invalid {
+        /// Dotted field path, e.g. `horizon.nc`.
+        field: String,
+        /// Why it is invalid.
+        reason: String,
+    },
+}
+
+pub(crate) fn invalid(field: impl Into<String>, reason: impl Into<String>) -> SettingsError {
+    SettingsError::Invalid { field: field.into(), reason: reason.into() }
+}
+
+/// Prediction horizon.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HorizonSettings {
+    /// Prediction horizon `Np` (number of predicted states), ≥ `nc`.
+    pub np: usize,
+    /// Control horizon `Nc` (number of free torque vectors), 1 ≤ `nc` ≤ `np`.
+    /// Inputs after `Nc` hold the last free one (move blocking).
+    pub nc: usize,
+    /// Prediction sample time [s], > 0.
+    pub dt: f64,
+}
+
+/// Integrator of the prediction model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntegratorSettings {
+    /// The scheme.
+    pub method: IntegratorMethod,
+    /// Substeps per prediction interval, ≥ 1.
+    pub substeps: usize,
+}
+
+/// Explicit integration scheme of the prediction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum IntegratorMethod {
+    /// Classical fourth-order Runge–Kutta (exactly differentiated).
+    Rk4,
+    /// Explicit Euler (first order; for comparison only).
+    Euler,
+}
+
+/// A weight matrix, diagonal or full.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum WeightMatrix {
+    /// `diag(w)`.
+    Diagonal([f64; 5]),
+    /// Full symmetric matrix, row-major.
+    Full([[f64; 5]; 5]),
+}
+
+impl WeightMatrix {
+    /// As a matrix.
+    pub fn matrix(&self) -> Mat5 {
+        match self {
+            WeightMatrix::Diagonal(d) => Mat5::from_diagonal(&Vec5::from(*d)),
+            WeightMatrix::Full(m) => Mat5::from_fn(|i, j| m[i][j]),
+        }
+    }
+
+    fn validate(&self, field: &str, definite: bool) -> Result<(), SettingsError> {
+        let m = self.matrix();
+        if !m.iter().all(|x| x.is_finite()) {
+            return Err(invalid(field, "all entries must be finite"));
+        }
+        if (m - m.transpose()).abs().max() > 1e-12 * (1.0 + m.abs().max()) {
+            return Err(invalid(field, "must be symmetric"));
+        }
+        let e = m.symmetric_eigenvalues();
+        let min = e.iter().copied().fold(f64::INFINITY, f64::min);
+        if definite && !(min > 0.0) {
+            return Err(invalid(field, format!("must be positive definite (smallest eigenvalue {min:e})")));
+        }
+        if !definite && !(min >= -1e-12) {
+            return Err(invalid(field, format!("must be positive semi-definite (smallest eigenvalue {min:e})")));
+        }
+        Ok(())
+    }
+}
+
+/// Cost weights of seed eq. (5).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Weights {
+    /// `W1`: torque weight (positive definite: it fixes the torque split in DSP).
+    pub w1: WeightMatrix,
+    /// `W2`: joint-angle tracking weight (positive semi-definite).
+    pub w2: WeightMatrix,
+}
+
+/// Limits of seed eqs. (6), (7).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    /// Lower bounds of the relative angles `q = R θ` [rad].
+    pub q_min: [f64; 5],
+    /// Upper bounds of the relative angles [rad].
+    pub q_max: [f64; 5],
+    /// Lower bounds of the actuator torques τ [N m].
+    pub tau_min: [f64; 5],
+    /// Upper bounds of the actuator torques τ [N m].
+    pub tau_max: [f64; 5],
+}
+
+impl Limits {
+    /// The defaults of spec Section 16: knees 0.05..2.0 rad, hips |q| ≤ 1.2,
+    /// ankle |θ₁| ≤ 0.8, |τ| ≤ 100 N m. (The trunk limit |θ₃| ≤ 0.3 is not a
+    /// relative angle and is checked by the simulator's fall detection.)
+    pub fn spec_defaults() -> Self {
+        Self {
+            q_min: [-0.8, 0.05, -1.2, -1.2, 0.05],
+            q_max: [0.8, 2.0, 1.2, 1.2, 2.0],
+            tau_min: [-100.0; 5],
+            tau_max: [100.0; 5],
+        }
+    }
+
+    /// Check finiteness and ordering.
+    ///
+    /// # Errors
+    /// Names the first bad bound.
+    pub fn validate(&self, prefix: &str) -> Result<(), SettingsError> {
+        for k in 0..5 {
+            for (name, lo, hi) in
+                [("q", self.q_min[k], self.q_max[k]), ("tau", self.tau_min[k], self.tau_max[k])]
+            {
+                if !lo.is_finite() || !hi.is_finite() {
+                    return Err(invalid(format!("{prefix}.{name}_min/{name}_max[{k}]"), "must be finite"));
+                }
+                if lo > hi {
+                    return Err(invalid(
+                        format!("{prefix}.{name}_min[{k}]"),
+                        format!("lower bound {lo} exceeds upper bound {hi}: the limits are contradictory"),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the torque term of the cost is measured against (spec Section 11).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TorqueReference {
+    /// `τ_ref = 0`: the seed's eq. (5) as printed.
+    Zero,
+    /// `τ_ref` = static gravity compensation at the reference posture.
+    GravityCompensation,
+    /// `τ_ref` = inverse dynamics of the reference (minimum-norm in DSP).
+    InverseDynamics,
+}
+
+/// Settings of the NMPC.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NmpcSettings {
+    /// Horizon.
+    pub horizon: HorizonSettings,
+    /// Prediction integrator.
+    pub integrator: IntegratorSettings,
+    /// Cost weights.
+    pub weights: Weights,
+    /// Torque reference of the cost.
+    pub torque_reference: TorqueReference,
+    /// Limits.
+    pub limits: Limits,
+    /// Optimizer backend and its settings.
+    pub solver: BackendSettings,
+}
+
+impl NmpcSettings {
+    /// Validate every field.
+    ///
+    /// # Errors
+    /// [`SettingsError`] naming the field.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        let h = &self.horizon;
+        if h.nc < 1 {
+            return Err(invalid("horizon.nc", "must be at least 1"));
+        }
+        if h.np < h.nc {
+            return Err(invalid("horizon.np", format!("Np = {} must be >= Nc = {}", h.np, h.nc)));
+        }
+        if h.np > 1000 {
+            return Err(invalid("horizon.np", "must be at most 1000"));
+        }
+        if !(h.dt.is_finite() && h.dt > 0.0) {
+            return Err(invalid("horizon.dt", format!("must be a finite number > 0, got {}", h.dt)));
+        }
+        if self.integrator.substeps < 1 {
+            return Err(invalid("integrator.substeps", "must be at least 1"));
+        }
+        self.weights.w1.validate("weights.w1", true)?;
+        self.weights.w2.validate("weights.w2", false)?;
+        self.limits.validate("limits")?;
+        self.solver.validate()
+    }
+}

@@ -1,0 +1,731 @@
+//! `sqp`: an IPOPT-like SQP in multiple-shooting form whose QP subproblems are
+//! solved by clarabel.
+//!
+//! Variables `z = (τ_0..τ_{Nc−1}, x_1..x_Np)`. At an iterate the stages are
+//! linearized (`A_j`, `B_j`, defects `d_j = Φ_j(x_j, τ) − x_{j+1}`) and the QP
+//!
+//! ```text
+//! min ½ Δzᵀ P Δz + ∇fᵀ Δz
+//! s.t. Δx_{j+1} − A_j Δx_j − B_j Δτ_{σ(j)} = d_j       (Δx_0 = 0)
+//!      q_min − Rθ_j ≤ R Δθ_j ≤ q_max − Rθ_j,   τ_min − τ ≤ Δτ ≤ τ_max − τ
+//! ```
+//!
+//! is solved as a sparse conic problem. The Hessian is Gauss–Newton, which is
+//! the *exact* Hessian of the (quadratic) objective and drops only the
+//! curvature of the dynamics constraints: `P = blkdiag(2W1, 2W2 ⊕ 0) + εI`
+//! with a small regularization `ε` so that P stays positive definite. The
+//! clarabel solver is built once, at the first QP, and then updated in place
+//! (`update_P/q/A/b`; presolve and zero-dropping off so every update is
+//! accepted). Clarabel's interior point has no warm start; the SQP iterate is
+//! warm-started instead (the caller shifts it between ticks).
+//!
+//! Globalization: a backtracking line search on the exact L1 merit
+//! `φ(z) = f(z) + μ (‖d‖₁ + ‖bound violations‖₁)` with `μ > ‖y‖∞` (Armijo
+//! condition on the directional derivative `∇fᵀΔz − μ ·infeasibility`).
+//!
+//! Termination, as IPOPT: primal infeasibility (largest defect or bound
+//! violation) ≤ `tol_primal`, scaled stationarity `‖∇f + ∇cᵀy‖∞ / s_d ≤ tol_dual`
+//! with `s_d = max(100, ‖y‖₁/m)/100`, and complementarity ≤ `tol_compl`.
+//! The real-time-iteration mode takes `rti_steps` full SQP steps per tick.
+
+use crate::backend::{
+    check_positive, Iterate, OptimizerBackend, PhaseTimes, SolveError, SolveReport, SolveStatus,
+};
+use crate::ocp::{Ocp, StageLinearization};
+use crate::prediction::{split, PredictionWorkspace};
+use crate::settings::{invalid, SettingsError};
+use crate::{Vec10, Vec5};
+use biped_model::relative_angles;
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// SQP mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SqpMode {
+    /// Iterate to convergence (or a cap).
+    Converged,
+    /// Real-time iteration: `rti_steps` full SQP steps per tick, no line search.
+    RealTimeIteration,
+}
+
+/// Settings of the `sqp` backend. Every field has a default (`#[serde(default)]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SqpSettings {
+    /// Mode. Default `Converged`.
+    pub mode: SqpMode,
+    /// SQP steps per tick in real-time-iteration mode, ≥ 1. Default 1.
+    pub rti_steps: usize,
+    /// Iteration cap, ≥ 1. Default 30.
+    pub max_iter: usize,
+    /// Wall-time budget per solve [s], > 0. Default 1.0.
+    pub time_limit: f64,
+    /// Primal tolerance (defects and bound violations). Default 1e-6.
+    pub tol_primal: f64,
+    /// Scaled dual (stationarity) tolerance. Default 1e-6.
+    pub tol_dual: f64,
+    /// Complementarity tolerance. Default 1e-6.
+    pub tol_compl: f64,
+    /// Hessian regularization `ε` added to the diagonal. Default 1e-8.
+    pub regularization: f64,
+    /// Armijo constant in (0, 0.5). Default 1e-4.
+    pub armijo: f64,
+    /// Smallest line-search step in (0, 1]. Default 1e-4.
+    pub min_step: f64,
+    /// Interior-point iteration cap of the QP solver. Default 100.
+    pub qp_max_iter: u32,
+    /// QP feasibility and gap tolerance. Default 1e-9.
+    pub qp_tol: f64,
+}
+
+impl Default for SqpSettings {
+    fn default() -> Self {
+        Self {
+            mode: SqpMode::Converged,
+            rti_steps: 1,
+            max_iter: 30,
+            time_limit: 1.0,
+            tol_primal: 1e-6,
+            tol_dual: 1e-6,
+            tol_compl: 1e-6,
+            regularization: 1e-8,
+            armijo: 1e-4,
+            min_step: 1e-4,
+            qp_max_iter: 100,
+            qp_tol: 1e-9,
+        }
+    }
+}
+
+impl SqpSettings {
+    /// Validate.
+    ///
+    /// # Errors
+    /// Names the bad field.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        if self.rti_steps < 1 {
+            return Err(invalid("solver.rti_steps", "must be at least 1"));
+        }
+        if self.max_iter < 1 {
+            return Err(invalid("solver.max_iter", "must be at least 1"));
+        }
+        check_positive("solver.time_limit", self.time_limit)?;
+        check_positive("solver.tol_primal", self.tol_primal)?;
+        check_positive("solver.tol_dual", self.tol_dual)?;
+        check_positive("solver.tol_compl", self.tol_compl)?;
+        check_positive("solver.qp_tol", self.qp_tol)?;
+        if !(self.regularization.is_finite() && self.regularization >= 0.0) {
+            return Err(invalid("solver.regularization", "must be >= 0"));
+        }
+        if !(self.armijo > 0.0 && self.armijo < 0.5) {
+            return Err(invalid("solver.armijo", "must be in (0, 0.5)"));
+        }
+        if !(self.min_step > 0.0 && self.min_step <= 1.0) {
+            return Err(invalid("solver.min_step", "must be in (0, 1]"));
+        }
+        if self.qp_max_iter < 1 {
+            return Err(invalid("solver.qp_max_iter", "must be at least 1"));
+        }
+        Ok(())
+    }
+}
+
+/// The sparse multiple-shooting QP in clarabel's form, with a fixed pattern.
+struct MsQp {
+    np: usize,
+    nc: usize,
+    p: CscMatrix<f64>,
+    a: CscMatrix<f64>,
+    q: Vec<f64>,
+    b: Vec<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+    solver: Option<DefaultSolver<f64>>,
+}
+
+/// `R` as (row, col, value) entries.
+const R_ENTRIES: [(usize, usize, f64); 9] = [
+    (0, 0, 1.0),
+    (1, 0, 1.0),
+    (1, 1, -1.0),
+    (2, 1, 1.0),
+    (2, 2, -1.0),
+    (3, 2, 1.0),
+    (3, 3, 1.0),
+    (4, 3, 1.0),
+    (4, 4, -1.0),
+];
+
+impl MsQp {
+    fn n(np: usize, nc: usize) -> usize {
+        5 * nc + 10 * np
+    }
+    fn m(np: usize, nc: usize) -> usize {
+        20 * np + 10 * nc
+    }
+
+    fn new(ocp: &Ocp, reg: f64) -> Self {
+        let (np, nc) = (ocp.np(), ocp.nc());
+        let n = Self::n(np, nc);
+        let m = Self::m(np, nc);
+        let mut qp = MsQp {
+            np,
+            nc,
+            p: CscMatrix::new(n, n, vec![0; n + 1], vec![], vec![]),
+            a: CscMatrix::new(m, n, vec![0; n + 1], vec![], vec![]),
+            q: vec![0.0; n],
+            b: vec![0.0; m],
+            cones: vec![SupportedConeT::ZeroConeT(10 * np), SupportedConeT::NonnegativeConeT(10 * np + 10 * nc)],
+            solver: None,
+        };
+        qp.fill_p(ocp, reg);
+        qp
+    }
+
+    /// Upper triangle of P (pattern and values).
+    fn fill_p(&mut self, ocp: &Ocp, reg: f64) {
+        let p = &mut self.p;
+        p.colptr.clear();
+        p.rowval.clear();
+        p.nzval.clear();
+        p.colptr.push(0);
+        for i in 0..self.nc {
+            for c in 0..5 {
+                for r in 0..=c {
+                    p.rowval.push(5 * i + r);
+                    p.nzval.push(2.0 * ocp.w1[(r, c)] + if r == c { reg } else { 0.0 });
+                }
+                p.colptr.push(p.rowval.len());
+            }
+        }
+        let off = 5 * self.nc;
+        for j in 0..self.np {
+            for c in 0..10 {
+                if c < 5 {
+                    for r in 0..=c {
+                        p.rowval.push(off + 10 * j + r);
+                        p.nzval.push(2.0 * ocp.w2[(r, c)] + if r == c { reg } else { 0.0 });
+                    }
+                } else {
+                    p.rowval.push(off + 10 * j + c);
+                    p.nzval.push(reg.max(1e-12));
+                }
+                p.colptr.push(p.rowval.len());
+            }
+        }
+    }
+
+    /// Constraint matrix A (pattern and values) from the stage linearizations.
+    fn fill_a(&mut self, ocp: &Ocp, lin: &[StageLinearization]) {
+        let (np, nc) = (self.np, self.nc);
+        let a = &mut self.a;
+        a.colptr.clear();
+        a.rowval.clear();
+        a.nzval.clear();
+        a.colptr.push(0);
+        let (q_u, q_l, t_u, t_l) = (10 * np, 15 * np, 20 * np, 20 * np + 5 * nc);
+        for i in 0..nc {
+            let stages = if i + 1 < nc { i..i + 1 } else { i..np };
+            for c in 0..5 {
+                for j in stages.clone() {
+                    debug_assert_eq!(ocp.input_index(j), i);
+                    for r in 0..10 {
+                        a.rowval.push(10 * j + r);
+                        a.nzval.push(-lin[j].b[(r, c)]);
+                    }
+                }
+                a.rowval.push(t_u + 5 * i + c);
+                a.nzval.push(1.0);
+                a.rowval.push(t_l + 5 * i + c);
+                a.nzval.push(-1.0);
+                a.colptr.push(a.rowval.len());
+            }
+        }
+        for node in 1..=np {
+            for c in 0..10 {
+                a.rowval.push(10 * (node - 1) + c);
+                a.nzval.push(1.0);
+                if node < np {
+                    for r in 0..10 {
+                        a.rowval.push(10 * node + r);
+                        a.nzval.push(-lin[node].a[(r, c)]);
+                    }
+                }
+                if c < 5 {
+                    for &(k, col, v) in R_ENTRIES.iter().filter(|e| e.1 == c) {
+                        let _ = col;
+                        a.rowval.push(q_u + 5 * (node - 1) + k);
+                        a.nzval.push(v);
+                    }
+                    for &(k, _, v) in R_ENTRIES.iter().filter(|e| e.1 == c) {
+                        a.rowval.push(q_l + 5 * (node - 1) + k);
+                        a.nzval.push(-v);
+                    }
+                }
+                a.colptr.push(a.rowval.len());
+            }
+        }
+    }
+
+    /// Linear term q and right-hand side b.
+    fn fill_vectors(&mut self, ocp: &Ocp, u: &[Vec5], x: &[Vec10], gaps: &[Vec10]) {
+        let (np, nc) = (self.np, self.nc);
+        for i in 0..nc {
+            let g = (ocp.w1 * (u[i] - ocp.tau_ref[i])) * 2.0;
+            for c in 0..5 {
+                self.q[5 * i + c] = g[c];
+                self.b[20 * np + 5 * i + c] = ocp.tau_max[c] - u[i][c];
+                self.b[20 * np + 5 * nc + 5 * i + c] = u[i][c] - ocp.tau_min[c];
+            }
+        }
+        let off = 5 * nc;
+        for j in 0..np {
+            let (th, _) = split(&x[j]);
+            let g = (ocp.w2 * (th - ocp.stages[j].theta_ref)) * 2.0;
+            let q = relative_angles(&th);
+            for c in 0..10 {
+                self.q[off + 10 * j + c] = if c < 5 { g[c] } else { 0.0 };
+                self.b[10 * j + c] = gaps[j][c];
+            }
+            for k in 0..5 {
+                self.b[10 * np + 5 * j + k] = ocp.q_max[k] - q[k];
+                self.b[15 * np + 5 * j + k] = q[k] - ocp.q_min[k];
+            }
+        }
+    }
+
+    fn clarabel_settings(s: &SqpSettings) -> DefaultSettings<f64> {
+        DefaultSettingsBuilder::default()
+            .verbose(false)
+            .presolve_enable(false)
+            .input_sparse_dropzeros(false)
+            .max_iter(s.qp_max_iter)
+            .tol_feas(s.qp_tol)
+            .tol_gap_abs(s.qp_tol)
+            .tol_gap_rel(s.qp_tol)
+            .build()
+            .expect("static clarabel settings are valid")
+    }
+
+    /// Solve; returns clarabel's status and iteration count.
+    fn solve(&mut self, s: &SqpSettings) -> Result<(SolverStatus, u32), String> {
+        match &mut self.solver {
+            Some(solver) => {
+                solver.update_q(&self.q).map_err(|e| format!("clarabel update_q: {e:?}"))?;
+                solver.update_b(&self.b).map_err(|e| format!("clarabel update_b: {e:?}"))?;
+                solver.update_A(&self.a).map_err(|e| format!("clarabel update_A: {e:?}"))?;
+            }
+            None => {
+                let solver = DefaultSolver::new(
+                    &self.p,
+                    &self.q,
+                    &self.a,
+                    &self.b,
+                    &self.cones,
+                    Self::clarabel_settings(s),
+                )
+                .map_err(|e| format!("clarabel setup: {e:?}"))?;
+                self.solver = Some(solver);
+            }
+        }
+        let solver = self.solver.as_mut().expect("solver built above");
+        solver.solve();
+        Ok((solver.solution.status, solver.solution.iterations))
+    }
+}
+
+/// The `sqp` backend.
+pub struct SqpBackend {
+    settings: SqpSettings,
+    qp: Option<MsQp>,
+    ws: Option<PredictionWorkspace>,
+    lin: Vec<StageLinearization>,
+    gaps: Vec<Vec10>,
+    trial_u: Vec<Vec5>,
+    trial_x: Vec<Vec10>,
+    trial_gaps: Vec<Vec10>,
+    /// multipliers of all QP rows (dynamics, q bounds, τ bounds)
+    y: Vec<f64>,
+    y_valid: bool,
+    merit_mu: f64,
+}
+
+impl SqpBackend {
+    /// A backend with these settings (validated by the caller's settings).
+    pub fn new(settings: SqpSettings) -> Self {
+        Self {
+            settings,
+            qp: None,
+            ws: None,
+            lin: Vec::new(),
+            gaps: Vec::new(),
+            trial_u: Vec::new(),
+            trial_x: Vec::new(),
+            trial_gaps: Vec::new(),
+            y: Vec::new(),
+            y_valid: false,
+            merit_mu: 0.0,
+        }
+    }
+
+    /// Settings.
+    pub fn settings(&self) -> &SqpSettings {
+        &self.settings
+    }
+
+    fn ensure_workspace(&mut self, ocp: &Ocp) {
+        let (np, nc) = (ocp.np(), ocp.nc());
+        let rebuild = match &self.qp {
+            Some(q) => q.np != np || q.nc != nc,
+            None => true,
+        };
+        if rebuild {
+            self.qp = Some(MsQp::new(ocp, self.settings.regularization));
+            self.lin = vec![StageLinearization::default(); np];
+            self.gaps = vec![Vec10::zeros(); np];
+            self.trial_u = vec![Vec5::zeros(); nc];
+            self.trial_x = vec![Vec10::zeros(); np];
+            self.trial_gaps = vec![Vec10::zeros(); np];
+            self.y = vec![0.0; MsQp::m(np, nc)];
+            self.y_valid = false;
+        } else if let Some(qp) = &mut self.qp {
+            // weights may change between instances: refresh P in place
+            let old = qp.p.nzval.clone();
+            qp.fill_p(ocp, self.settings.regularization);
+            if old != qp.p.nzval {
+                if let Some(s) = &mut qp.solver {
+                    if s.update_P(&qp.p).is_err() {
+                        qp.solver = None;
+                    }
+                }
+            }
+        }
+        if self.ws.is_none() {
+            self.ws = Some(PredictionWorkspace::new(&ocp.model));
+        }
+    }
+}
+
+/// Scaled stationarity, complementarity of the multipliers `y` at the
+/// linearization point, and the max bound violation.
+fn kkt_measures(ocp: &Ocp, u: &[Vec5], x: &[Vec10], lin: &[StageLinearization], y: &[f64]) -> (f64, f64) {
+    let (np, nc) = (ocp.np(), ocp.nc());
+    let (q_u, q_l, t_u, t_l) = (10 * np, 15 * np, 20 * np, 20 * np + 5 * nc);
+    let yd = |j: usize| Vec10::from_fn(|r, _| y[10 * j + r]);
+    let mut res: f64 = 0.0;
+    for i in 0..nc {
+        let mut g = (ocp.w1 * (u[i] - ocp.tau_ref[i])) * 2.0;
+        for j in 0..np {
+            if ocp.input_index(j) == i {
+                g -= lin[j].b.transpose() * yd(j);
+            }
+        }
+        for c in 0..5 {
+            g[c] += y[t_u + 5 * i + c] - y[t_l + 5 * i + c];
+        }
+        res = res.max(g.amax());
+    }
+    for node in 1..=np {
+        let j = node - 1;
+        let (th, _) = split(&x[j]);
+        let mut g = Vec10::zeros();
+        let gt = (ocp.w2 * (th - ocp.stages[j].theta_ref)) * 2.0;
+        g.fixed_rows_mut::<5>(0).copy_from(&gt);
+        g += yd(j);
+        if node < np {
+            g -= lin[node].a.transpose() * yd(node);
+        }
+        for &(k, c, v) in R_ENTRIES.iter() {
+            g[c] += v * (y[q_u + 5 * j + k] - y[q_l + 5 * j + k]);
+        }
+        res = res.max(g.amax());
+    }
+    let m = y.len().max(1) as f64;
+    let y1: f64 = y.iter().map(|v| v.abs()).sum();
+    let sd = (100.0f64).max(y1 / m) / 100.0;
+    // complementarity: y_i * slack_i on the inequality rows
+    let mut compl: f64 = 0.0;
+    for j in 0..np {
+        let (th, _) = split(&x[j]);
+        let q = relative_angles(&th);
+        for k in 0..5 {
+            compl = compl.max((y[q_u + 5 * j + k] * (ocp.q_max[k] - q[k]).max(0.0)).abs());
+            compl = compl.max((y[q_l + 5 * j + k] * (q[k] - ocp.q_min[k]).max(0.0)).abs());
+        }
+    }
+    for i in 0..nc {
+        for c in 0..5 {
+            compl = compl.max((y[t_u + 5 * i + c] * (ocp.tau_max[c] - u[i][c]).max(0.0)).abs());
+            compl = compl.max((y[t_l + 5 * i + c] * (u[i][c] - ocp.tau_min[c]).max(0.0)).abs());
+        }
+    }
+    (res / sd, compl / sd)
+}
+
+/// L1 infeasibility: defects and bound violations.
+fn infeasibility_l1(ocp: &Ocp, u: &[Vec5], x: &[Vec10], gaps: &[Vec10]) -> f64 {
+    let mut s = 0.0;
+    for g in gaps {
+        s += g.iter().map(|v| v.abs()).sum::<f64>();
+    }
+    for ui in u {
+        for k in 0..5 {
+            s += (ui[k] - ocp.tau_max[k]).max(0.0) + (ocp.tau_min[k] - ui[k]).max(0.0);
+        }
+    }
+    for xj in x {
+        let (th, _) = split(xj);
+        let q = relative_angles(&th);
+        for k in 0..5 {
+            s += (q[k] - ocp.q_max[k]).max(0.0) + (ocp.q_min[k] - q[k]).max(0.0);
+        }
+    }
+    s
+}
+
+fn all_finite(v: &[Vec10]) -> bool {
+    v.iter().all(|x| x.iter().all(|a| a.is_finite()))
+}
+
+/// Initialize an iterate that does not fit: torques = clipped reference,
+/// states = rollout (or x0 repeated if the rollout fails).
+pub(crate) fn cold_start(ocp: &Ocp, ws: &mut PredictionWorkspace, it: &mut Iterate) {
+    it.u = ocp.tau_ref.iter().map(|t| ocp.clip_tau(t)).collect();
+    it.x = vec![ocp.x0; ocp.np()];
+    let mut xs = vec![Vec10::zeros(); ocp.np()];
+    if ocp.rollout(ws, &it.u, &mut xs).is_ok() && all_finite(&xs) {
+        it.x = xs;
+    }
+    it.lambda_dyn = vec![Vec10::zeros(); ocp.np()];
+    it.valid = true;
+}
+
+impl OptimizerBackend for SqpBackend {
+    fn name(&self) -> &'static str {
+        "sqp"
+    }
+
+    fn reset(&mut self) {
+        self.y_valid = false;
+        self.merit_mu = 0.0;
+        if let Some(q) = &mut self.qp {
+            q.solver = None;
+        }
+    }
+
+    fn solve(&mut self, ocp: &Ocp, it: &mut Iterate) -> Result<SolveReport, SolveError> {
+        let t_start = Instant::now();
+        ocp.check().map_err(SolveError::InvalidProblem)?;
+        self.ensure_workspace(ocp);
+        let s = self.settings.clone();
+        let (np, nc) = (ocp.np(), ocp.nc());
+        let mut times = PhaseTimes::default();
+        let mut report = SolveReport::new(SolveStatus::MaxIterations);
+        let ws = self.ws.as_mut().expect("workspace");
+        if !it.fits(ocp) || !it.u.iter().all(|u| u.iter().all(|v| v.is_finite())) || !all_finite(&it.x) {
+            cold_start(ocp, ws, it);
+            self.y_valid = false;
+        } else if it.lambda_dyn.len() == np && self.y_valid {
+            // shifted dynamics multipliers from the caller's iterate
+            for j in 0..np {
+                for r in 0..10 {
+                    self.y[10 * j + r] = it.lambda_dyn[j][r];
+                }
+            }
+        }
+        let max_iter = match s.mode {
+            SqpMode::Converged => s.max_iter,
+            SqpMode::RealTimeIteration => s.rti_steps.min(s.max_iter),
+        };
+        let mut status: Option<SolveStatus> = None;
+        let mut kkt = f64::NAN;
+        let mut evals = 0usize;
+        let mut iterations = 0usize;
+        let mut qp_iters = 0usize;
+        let mut linearized_at_current = false;
+        for iter in 0..max_iter {
+            if t_start.elapsed().as_secs_f64() > s.time_limit {
+                status = Some(SolveStatus::TimeLimit);
+                break;
+            }
+            // ---- linearize
+            let tl = Instant::now();
+            let mut xprev = ocp.x0;
+            let mut fail = false;
+            for j in 0..np {
+                let u = it.u[ocp.input_index(j)];
+                if ocp.linearize_stage(ws, j, &xprev, &u, &mut self.lin[j]).is_err() {
+                    fail = true;
+                    break;
+                }
+                self.gaps[j] = self.lin[j].x_next - it.x[j];
+                xprev = it.x[j];
+            }
+            evals += np;
+            times.linearize += tl.elapsed().as_secs_f64();
+            linearized_at_current = true;
+            if fail || !all_finite(&self.gaps) {
+                status = Some(SolveStatus::NumericalFailure);
+                break;
+            }
+            // ---- convergence test with the current multipliers
+            let (max_viol, _) = ocp.violations(&it.u, &it.x, Some(&self.gaps));
+            if self.y_valid {
+                let (dual, compl) = kkt_measures(ocp, &it.u, &it.x, &self.lin, &self.y);
+                kkt = dual;
+                if max_viol <= s.tol_primal && dual <= s.tol_dual && compl <= s.tol_compl {
+                    status = Some(SolveStatus::Converged);
+                    break;
+                }
+            }
+            // ---- QP
+            let tq = Instant::now();
+            let qp = self.qp.as_mut().expect("qp");
+            qp.fill_vectors(ocp, &it.u, &it.x, &self.gaps);
+            qp.fill_a(ocp, &self.lin);
+            let solved = qp.solve(&s);
+            times.qp += tq.elapsed().as_secs_f64();
+            let (qstatus, qit) = match solved {
+                Ok(v) => v,
+                Err(_) => {
+                    status = Some(SolveStatus::NumericalFailure);
+                    break;
+                }
+            };
+            qp_iters += qit as usize;
+            iterations = iter + 1;
+            match qstatus {
+                SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+                SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                    status = Some(SolveStatus::Infeasible);
+                    break;
+                }
+                SolverStatus::MaxIterations | SolverStatus::MaxTime | SolverStatus::InsufficientProgress => {
+                    // accept a finite step of reduced accuracy only if it is finite
+                }
+                _ => {
+                    status = Some(SolveStatus::NumericalFailure);
+                    break;
+                }
+            }
+            let sol = &qp.solver.as_ref().expect("solver").solution;
+            if !sol.x.iter().all(|v| v.is_finite()) || !sol.z.iter().all(|v| v.is_finite()) {
+                status = Some(SolveStatus::NumericalFailure);
+                break;
+            }
+            // ---- line search on the L1 merit
+            let tls = Instant::now();
+            let du = |i: usize| Vec5::from_fn(|c, _| sol.x[5 * i + c]);
+            let dx = |j: usize| Vec10::from_fn(|c, _| sol.x[5 * nc + 10 * j + c]);
+            let mut alpha = 1.0;
+            if s.mode == SqpMode::Converged {
+                let ymax = sol.z.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                self.merit_mu = self.merit_mu.max(1.1 * ymax + 1e-3);
+                let mu = self.merit_mu;
+                let f0 = ocp.cost(&it.u, &it.x);
+                let inf0 = infeasibility_l1(ocp, &it.u, &it.x, &self.gaps);
+                let phi0 = f0 + mu * inf0;
+                let grad_dz: f64 = qp.q.iter().zip(&sol.x).map(|(a, b)| a * b).sum();
+                let dphi = grad_dz - mu * inf0;
+                loop {
+                    for i in 0..nc {
+                        self.trial_u[i] = it.u[i] + du(i) * alpha;
+                    }
+                    for j in 0..np {
+                        self.trial_x[j] = it.x[j] + dx(j) * alpha;
+                    }
+                    let mut ok = true;
+                    let mut xp = ocp.x0;
+                    for j in 0..np {
+                        match ocp.stage(ws, j, &xp, &self.trial_u[ocp.input_index(j)]) {
+                            Ok(xn) => self.trial_gaps[j] = xn - self.trial_x[j],
+                            Err(_) => {
+                                ok = false;
+                                break;
+                            }
+                        }
+                        xp = self.trial_x[j];
+                    }
+                    evals += np;
+                    if ok && all_finite(&self.trial_gaps) {
+                        let f = ocp.cost(&self.trial_u, &self.trial_x);
+                        let inf = infeasibility_l1(ocp, &self.trial_u, &self.trial_x, &self.trial_gaps);
+                        let phi = f + mu * inf;
+                        if phi <= phi0 + s.armijo * alpha * dphi.min(0.0) || alpha <= s.min_step {
+                            break;
+                        }
+                    } else if alpha <= s.min_step {
+                        break;
+                    }
+                    alpha *= 0.5;
+                }
+            }
+            times.line_search += tls.elapsed().as_secs_f64();
+            for i in 0..nc {
+                it.u[i] += du(i) * alpha;
+            }
+            for j in 0..np {
+                it.x[j] += dx(j) * alpha;
+            }
+            linearized_at_current = false;
+            for (yv, zv) in self.y.iter_mut().zip(&sol.z) {
+                *yv = if self.y_valid { (1.0 - alpha) * *yv + alpha * zv } else { *zv };
+            }
+            self.y_valid = true;
+            if s.mode == SqpMode::RealTimeIteration && iter + 1 >= max_iter {
+                status = Some(SolveStatus::RealTimeIteration);
+            }
+        }
+        let status = status.unwrap_or(SolveStatus::MaxIterations);
+        // ---- report at the returned iterate
+        let gaps_ok = linearized_at_current;
+        let (max_viol, worst) = if gaps_ok {
+            ocp.violations(&it.u, &it.x, Some(&self.gaps))
+        } else if status == SolveStatus::RealTimeIteration {
+            // after a full RTI step the linearized defects are zero; the true
+            // defects are measured by the next tick's linearization
+            ocp.violations(&it.u, &it.x, None)
+        } else {
+            // evaluate the defects at the final iterate
+            let mut xp = ocp.x0;
+            for j in 0..np {
+                match ocp.stage(ws, j, &xp, &it.u[ocp.input_index(j)]) {
+                    Ok(xn) => self.gaps[j] = xn - it.x[j],
+                    Err(_) => self.gaps[j] = Vec10::repeat(f64::NAN),
+                }
+                xp = it.x[j];
+            }
+            evals += np;
+            ocp.violations(&it.u, &it.x, Some(&self.gaps))
+        };
+        for j in 0..np {
+            it.lambda_dyn.resize(np, Vec10::zeros());
+            it.lambda_dyn[j] = Vec10::from_fn(|r, _| self.y[10 * j + r]);
+        }
+        let cost = ocp.cost(&it.u, &it.x);
+        let mut status = status;
+        if !cost.is_finite() || !max_viol.is_finite() {
+            status = SolveStatus::NumericalFailure;
+        }
+        if status == SolveStatus::NumericalFailure || status == SolveStatus::Infeasible {
+            // never let a failure stick to the next tick
+            self.y_valid = false;
+            self.merit_mu = 0.0;
+        }
+        times.total = t_start.elapsed().as_secs_f64();
+        report.status = status;
+        report.iterations = iterations;
+        report.qp_iterations = qp_iters;
+        report.cost = cost;
+        report.max_violation = max_viol;
+        report.kkt_residual = kkt;
+        report.solve_time = times.total;
+        report.function_evals = evals;
+        report.times = times;
+        report.worst_violations = worst;
+        Ok(report)
+    }
+}

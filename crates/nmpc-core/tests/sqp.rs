@@ -1,0 +1,194 @@
+//! The `sqp` backend: convergence, KKT residual, limits, infeasibility, NaN,
+//! time budget, warm start, in-place QP updates.
+
+mod common;
+
+use biped_model::{relative_angles, Phase, Vec5};
+use nmpc_core::prediction::split;
+use nmpc_core::*;
+
+fn solve(ocp: &Ocp, s: SqpSettings) -> (SolveReport, Iterate) {
+    let mut b = SqpBackend::new(s);
+    let mut it = Iterate::default();
+    let r = b.solve(ocp, &mut it).unwrap();
+    (r, it)
+}
+
+fn assert_limits(ocp: &Ocp, it: &Iterate) {
+    for u in &it.u {
+        for k in 0..5 {
+            assert!(u[k] <= ocp.tau_max[k] + 1e-7 && u[k] >= ocp.tau_min[k] - 1e-7, "tau {u}");
+        }
+    }
+    for x in &it.x {
+        let q = relative_angles(&split(x).0);
+        for k in 0..5 {
+            assert!(q[k] <= ocp.q_max[k] + 1e-7 && q[k] >= ocp.q_min[k] - 1e-7, "q{k} = {}", q[k]);
+        }
+    }
+}
+
+#[test]
+fn converges_with_small_kkt_residual_in_each_phase() {
+    for (phase, ocp) in [
+        (Phase::Ssp, common::hold_posture(20, 10, Phase::Ssp)),
+        (Phase::Dsp, common::hold_posture(20, 10, Phase::Dsp)),
+        (Phase::Dsp, common::across_touchdown(20, 10, 8)),
+    ] {
+        let s = common::sqp_converged();
+        let (r, it) = solve(&ocp, s.clone());
+        assert_eq!(r.status, SolveStatus::Converged, "{phase:?}: {r:?}");
+        assert!(r.kkt_residual <= s.tol_dual, "{phase:?}: kkt {}", r.kkt_residual);
+        assert!(r.max_violation <= s.tol_primal, "{phase:?}: viol {}", r.max_violation);
+        assert!(r.cost.is_finite() && r.iterations >= 1);
+        assert_limits(&ocp, &it);
+        // the optimum beats the reference torque applied open loop
+        let mut ws = prediction::PredictionWorkspace::new(&ocp.model);
+        let mut xs = vec![Vec10::zeros(); ocp.np()];
+        ocp.rollout(&mut ws, &ocp.tau_ref, &mut xs).unwrap();
+        assert!(r.cost < ocp.cost(&ocp.tau_ref, &xs));
+    }
+}
+
+#[test]
+fn active_joint_limit_is_respected() {
+    // ask the swing knee to straighten (q4 → 0) while the limit keeps it >= 0.3
+    let mut ocp = common::hold_posture(15, 8, Phase::Ssp);
+    ocp.q_min[4] = 0.3;
+    for s in ocp.stages.iter_mut() {
+        s.theta_ref[4] = s.theta_ref[3] - 0.0;
+    }
+    let (r, it) = solve(&ocp, common::sqp_converged());
+    assert_eq!(r.status, SolveStatus::Converged, "{r:?}");
+    assert_limits(&ocp, &it);
+    let qmin = it.x.iter().map(|x| relative_angles(&split(x).0)[4]).fold(f64::INFINITY, f64::min);
+    assert!((qmin - 0.3).abs() < 1e-6, "limit should be active, min q4 = {qmin}");
+}
+
+#[test]
+fn active_torque_limit_is_respected() {
+    let mut ocp = common::hold_posture(15, 8, Phase::Ssp);
+    ocp.tau_max[0] = 30.0; // below the ~42 N m needed at the ankle
+    let (r, it) = solve(&ocp, common::sqp_converged());
+    assert_eq!(r.status, SolveStatus::Converged, "{r:?}");
+    assert_limits(&ocp, &it);
+    assert!(it.u.iter().any(|u| (u[0] - 30.0).abs() < 1e-6));
+}
+
+#[test]
+fn contradictory_limits_are_infeasible_not_converged() {
+    let mut ocp = common::hold_posture(10, 5, Phase::Ssp);
+    ocp.tau_min[2] = 10.0;
+    ocp.tau_max[2] = -10.0;
+    let (r, _) = solve(&ocp, common::sqp_converged());
+    assert_eq!(r.status, SolveStatus::Infeasible, "{r:?}");
+    // a joint limit that excludes the next state is infeasible too
+    let mut ocp = common::hold_posture(10, 5, Phase::Ssp);
+    let q = relative_angles(&split(&ocp.x0).0);
+    ocp.q_min[1] = q[1] + 0.5;
+    let (r, _) = solve(&ocp, common::sqp_converged());
+    assert_eq!(r.status, SolveStatus::Infeasible, "{r:?}");
+}
+
+#[test]
+fn nan_input_is_an_error_never_converged() {
+    let mut ocp = common::hold_posture(10, 5, Phase::Ssp);
+    ocp.stages[3].theta_ref[2] = f64::NAN;
+    let mut b = SqpBackend::new(common::sqp_converged());
+    let mut it = Iterate::default();
+    assert!(matches!(b.solve(&ocp, &mut it), Err(SolveError::InvalidProblem(_))));
+    let mut ocp = common::hold_posture(10, 5, Phase::Ssp);
+    ocp.w1[(0, 0)] = f64::NAN;
+    assert!(b.solve(&ocp, &mut it).is_err());
+    // a NaN in the warm start is discarded, not propagated
+    let ocp = common::hold_posture(10, 5, Phase::Ssp);
+    let (_, mut it) = solve(&ocp, common::sqp_converged());
+    it.u[2][1] = f64::NAN;
+    let r = b.solve(&ocp, &mut it).unwrap();
+    assert_eq!(r.status, SolveStatus::Converged);
+    assert!(it.u.iter().all(|u| u.iter().all(|v| v.is_finite())));
+}
+
+#[test]
+fn time_budget_is_honored() {
+    let ocp = common::hold_posture(40, 20, Phase::Ssp);
+    let s = SqpSettings { time_limit: 1e-9, ..common::sqp_converged() };
+    let (r, _) = solve(&ocp, s);
+    assert_eq!(r.status, SolveStatus::TimeLimit);
+    assert_eq!(r.iterations, 0);
+}
+
+#[test]
+fn iteration_cap_returns_max_iterations_with_finite_iterate() {
+    let ocp = common::across_touchdown(20, 10, 5);
+    let s = SqpSettings { max_iter: 1, ..common::sqp_converged() };
+    let (r, it) = solve(&ocp, s);
+    assert_eq!(r.status, SolveStatus::MaxIterations);
+    assert!(it.u.iter().all(|u| u.iter().all(|v| v.is_finite())));
+}
+
+#[test]
+fn rti_mode_takes_one_step_and_converges_over_ticks() {
+    let ocp = common::hold_posture(20, 10, Phase::Ssp);
+    let s = SqpSettings { mode: SqpMode::RealTimeIteration, ..common::sqp_converged() };
+    let mut b = SqpBackend::new(s);
+    let mut it = Iterate::default();
+    let (conv, _) = solve(&ocp, common::sqp_converged());
+    let mut last = f64::INFINITY;
+    for k in 0..6 {
+        let r = b.solve(&ocp, &mut it).unwrap();
+        // one SQP step per tick; once the iterate satisfies the KKT test the
+        // tick reports Converged without a step
+        if k == 0 {
+            assert_eq!(r.status, SolveStatus::RealTimeIteration);
+        }
+        assert!(matches!(r.status, SolveStatus::RealTimeIteration | SolveStatus::Converged), "{r:?}");
+        assert!(r.iterations <= 1);
+        last = r.cost;
+        let _ = k;
+    }
+    // repeated RTI steps on the same problem reach the converged cost
+    assert!((last - conv.cost).abs() <= 1e-6 * conv.cost.abs().max(1.0), "{last} vs {}", conv.cost);
+}
+
+#[test]
+fn warm_start_needs_no_more_iterations_than_cold() {
+    let ocp = common::hold_posture(20, 10, Phase::Ssp);
+    let (cold, mut it) = solve(&ocp, common::sqp_converged());
+    let mut b = SqpBackend::new(common::sqp_converged());
+    // warm start from the solution of the same problem: converges at once
+    let warm = b.solve(&ocp, &mut it).unwrap();
+    assert_eq!(warm.status, SolveStatus::Converged);
+    assert!(warm.iterations <= cold.iterations, "warm {} cold {}", warm.iterations, cold.iterations);
+}
+
+#[test]
+fn in_place_qp_update_equals_rebuilt_solver() {
+    let a = common::hold_posture(12, 6, Phase::Ssp);
+    let bocp = common::across_touchdown(12, 6, 4);
+    let s = common::sqp_converged();
+    let mut reused = SqpBackend::new(s.clone());
+    let mut it = Iterate::default();
+    reused.solve(&a, &mut it).unwrap();
+    let mut it_r = Iterate::default();
+    let r1 = reused.solve(&bocp, &mut it_r).unwrap();
+    let (r2, it_f) = solve(&bocp, s);
+    assert_eq!(r1.status, SolveStatus::Converged);
+    assert_eq!(r2.status, SolveStatus::Converged);
+    assert!((r1.cost - r2.cost).abs() <= 1e-8 * r2.cost.abs().max(1.0));
+    for (u1, u2) in it_r.u.iter().zip(&it_f.u) {
+        assert!((u1 - u2).amax() < 1e-5, "{u1} vs {u2}");
+    }
+}
+
+#[test]
+fn violations_are_named() {
+    let ocp = common::hold_posture(5, 2, Phase::Ssp);
+    let mut u = ocp.tau_ref.clone();
+    u[1][2] = ocp.tau_max[2] + 3.0;
+    let xs = vec![ocp.x0; 5];
+    let (max, worst) = ocp.violations(&u, &xs, None);
+    assert!((max - 3.0).abs() < 1e-12);
+    assert_eq!(worst[0].name, "tau3 upper, stage 1");
+    let _ = Vec5::zeros();
+}
