@@ -395,6 +395,33 @@ impl BipedModel {
         Ok(acc)
     }
 
+    /// DSP forward dynamics with a stabilizing bias on the constraint:
+    /// `J θ̈ + J̇θ̇ = bias` (for Baumgarte stabilization,
+    /// `bias = −2α J θ̇ − β² (tip(θ) − tip_target)`). Writes `λ` to `data.lambda`.
+    ///
+    /// # Errors
+    /// As [`BipedModel::forward_dynamics`].
+    pub fn forward_dynamics_dsp_biased(
+        &self,
+        data: &mut BipedData,
+        theta: &Vec5,
+        thetadot: &Vec5,
+        torque: &Vec5,
+        bias: &Vec2,
+    ) -> Result<Vec5, DynamicsError> {
+        check_finite(theta, thetadot, torque)?;
+        if !bias.iter().all(|x| x.is_finite()) {
+            return Err(DynamicsError::NonFinite("constraint bias"));
+        }
+        self.compute_terms(data, theta, thetadot);
+        data.factorize(Phase::Dsp)?;
+        let rhs = torque - data.h - data.g;
+        let (acc, lambda) = data.solve_kkt(Phase::Dsp, &rhs, &(bias - data.jdot_thetadot));
+        data.thetaddot = acc;
+        data.lambda = lambda;
+        Ok(acc)
+    }
+
     /// Forward dynamics and its analytic partial derivatives `∂θ̈/∂θ`, `∂θ̈/∂θ̇`,
     /// `∂θ̈/∂T` (and in DSP `∂λ/∂·`), written into `data`.
     ///

@@ -68,3 +68,62 @@ pub fn model_params() -> impl Strategy<Value = ModelParams> {
         gravity: 9.81,
     })
 }
+
+/// Gait parameters as plain numbers, field for field like
+/// `traj_gen::GaitParams` (this crate does not depend on traj-gen).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GaitNumbers {
+    /// Foot separation at double support [m].
+    pub step_length: f64,
+    /// Step period [s].
+    pub step_period: f64,
+    /// Double-support fraction of the step.
+    pub dsp_fraction: f64,
+    /// Hip height [m].
+    pub hip_height: f64,
+    /// Hip-height oscillation amplitude [m].
+    pub hip_height_amplitude: f64,
+    /// Hip x relative to the front foot at the start of double support [m].
+    pub hip_offset: f64,
+    /// Swing-foot apex height [m].
+    pub clearance: f64,
+    /// Trunk angle [rad].
+    pub trunk_angle: f64,
+    /// Number of steps.
+    pub steps: usize,
+}
+
+/// Walking gaits around the feasible region of the default model: speeds
+/// from about 0.2 to 0.9 m/s, the hip offset near the value that centres the
+/// double support between the feet, `−(1 + dsp_fraction) step_length / 2`.
+/// Most, not all, pass `GaitParams::validate`; filter with it.
+pub fn gait_numbers() -> impl Strategy<Value = GaitNumbers> {
+    (
+        (0.25..0.42f64, 0.5..1.3f64, 0.1..0.3f64, 0.53..0.57f64),
+        (
+            0.0..0.008f64,
+            -0.015..0.015f64,
+            0.02..0.05f64,
+            -0.1..0.1f64,
+            1usize..4,
+        ),
+    )
+        .prop_map(
+            |(
+                (step_length, step_period, dsp_fraction, hip_height),
+                (amp, doff, clearance, trunk_angle, steps),
+            )| {
+                GaitNumbers {
+                    step_length,
+                    step_period,
+                    dsp_fraction,
+                    hip_height,
+                    hip_height_amplitude: amp,
+                    hip_offset: -(1.0 + dsp_fraction) * step_length / 2.0 + doff,
+                    clearance,
+                    trunk_angle,
+                    steps,
+                }
+            },
+        )
+}
