@@ -1,6 +1,248 @@
+//! `cargo xtask reference`: sample the reference gait of a scenario.
+//!
+//! ```text
+//! cargo xtask reference --scenario FILE [--dt S] [--csv] [--out FILE]
+//! ```
+//!
+//! Reads the top-level fields `model` (optional, `biped_model::ModelParams`,
+//! default spec Section 2), `gait` (`traj_gen::GaitParams`) and
+//! `initial_state` (`traj_gen::InitialState`) of a RON scenario file (any
+//! other fields are ignored, so it works on full scenario files), builds the
+//! reference and samples it every `--dt` seconds from 0 to the last
+//! touchdown. `--csv` writes the samples to stdout, `--out FILE` to a file;
+//! without `--csv` a short summary is printed (schedule, largest joint rate,
+//! smallest knee angle). CSV columns (world frame, metres, radians):
+//!
+//! ```text
+//! t,phase,step,theta1..theta5,thetadot1..thetadot5,thetaddot1..thetaddot5,hip_x,hip_y,tip_x,tip_y
+//! ```
+
 use crate::CmdError;
+use biped_model::{relative_angles, BipedModel, ModelParams};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use traj_gen::{GaitParams, InitialState, RefSample, Reference};
+
 #[derive(clap::Args)]
-pub struct Args {}
-pub fn run(_a: Args) -> Result<(), CmdError> {
-    Err(CmdError::failed("`xtask reference` is not implemented yet"))
+pub struct Args {
+    /// Scenario file (RON) with the fields `gait`, `initial_state` and optionally `model`.
+    #[arg(long, value_name = "FILE")]
+    scenario: PathBuf,
+    /// Sampling interval [s].
+    #[arg(
+        long,
+        value_name = "S",
+        default_value_t = 0.01,
+        allow_hyphen_values = true
+    )]
+    dt: f64,
+    /// Write the sampled reference as CSV to stdout (instead of the summary).
+    #[arg(long)]
+    csv: bool,
+    /// Also write the CSV to this file.
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+}
+
+/// CSV header of the sampled reference.
+pub fn csv_header() -> String {
+    let mut cols = vec!["t".to_string(), "phase".into(), "step".into()];
+    for name in ["theta", "thetadot", "thetaddot"] {
+        cols.extend((1..=5).map(|k| format!("{name}{k}")));
+    }
+    cols.extend(["hip_x", "hip_y", "tip_x", "tip_y"].map(String::from));
+    cols.join(",")
+}
+
+/// The fields of a scenario file the reference needs.
+struct Inputs {
+    model: ModelParams,
+    gait: GaitParams,
+    init: InitialState,
+}
+
+fn field<T: serde::de::DeserializeOwned>(
+    shown: &str,
+    map: &ron::Map,
+    name: &str,
+) -> Result<Option<T>, CmdError> {
+    let Some(v) = map.get(&ron::Value::String(name.to_string())) else {
+        return Ok(None);
+    };
+    // an explicit `Some(..)` / `None` is accepted for the optional `model`
+    let v = match v.clone() {
+        ron::Value::Option(Some(inner)) => *inner,
+        ron::Value::Option(None) => return Ok(None),
+        other => other,
+    };
+    v.into_rust::<T>()
+        .map(Some)
+        .map_err(|e| CmdError::usage(format!("--scenario `{shown}`: field `{name}`: {e}")))
+}
+
+/// Read the scenario file; errors name the file and the field.
+fn load(path: &Path) -> Result<Inputs, CmdError> {
+    let shown = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CmdError::usage(format!("--scenario: cannot read `{shown}`: {e}")))?;
+    let value: ron::Value = ron::Options::default()
+        .from_str(&text)
+        .map_err(|e| CmdError::usage(format!("--scenario `{shown}`: {e}")))?;
+    let ron::Value::Map(map) = value else {
+        return Err(CmdError::usage(format!(
+            "--scenario `{shown}`: expected a struct or map with the fields `gait` and `initial_state`"
+        )));
+    };
+    let missing =
+        |name: &str| CmdError::usage(format!("--scenario `{shown}`: missing field `{name}`"));
+    let model = field::<ModelParams>(&shown, &map, "model")?.unwrap_or_default();
+    let gait = field::<GaitParams>(&shown, &map, "gait")?.ok_or_else(|| missing("gait"))?;
+    let init = field::<InitialState>(&shown, &map, "initial_state")?
+        .ok_or_else(|| missing("initial_state"))?;
+    Ok(Inputs { model, gait, init })
+}
+
+fn csv_row(out: &mut String, s: &RefSample) {
+    let _ = write!(out, "{:.6},{},{}", s.t, s.phase.as_str(), s.step);
+    for v in [&s.theta, &s.thetadot, &s.thetaddot] {
+        for x in v.iter() {
+            let _ = write!(out, ",{x:.12}");
+        }
+    }
+    for x in [s.hip.x, s.hip.y, s.tip.x, s.tip.y] {
+        let _ = write!(out, ",{x:.12}");
+    }
+    out.push('\n');
+}
+
+fn summary(r: &Reference, samples: &[RefSample], shown: &str) -> String {
+    let g = r.gait();
+    let mut o = String::new();
+    let _ = writeln!(o, "reference of `{shown}`");
+    let _ = writeln!(
+        o,
+        "gait: {} steps of {} m in {} s ({:.3} m/s), double support {:.0} %, hip {} m ({:+} m at double support), clearance {} m, trunk {} rad",
+        g.steps,
+        g.step_length,
+        g.step_period,
+        g.speed(),
+        100.0 * g.dsp_fraction,
+        g.hip_height,
+        g.hip_offset,
+        g.clearance,
+        g.trunk_angle
+    );
+    let c = r.initial_velocity_correction();
+    let _ = writeln!(
+        o,
+        "initial rates projected onto the rear-foot constraint: correction |Δθ̇|max = {:.4} rad/s",
+        c.amax()
+    );
+    let _ = writeln!(
+        o,
+        "{:>4} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "step", "start", "liftoff", "touchdown", "stance_x", "rear_x", "next_x"
+    );
+    for s in r.steps() {
+        let _ = writeln!(
+            o,
+            "{:>4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4}",
+            s.index, s.start, s.liftoff, s.touchdown, s.stance_foot_x, s.rear_foot_x, s.next_foot_x
+        );
+    }
+    let mut rate = (0.0f64, 0usize, 0.0f64);
+    let mut knee = (f64::INFINITY, "", 0.0f64);
+    for s in samples {
+        for k in 0..5 {
+            if s.thetadot[k].abs() > rate.0 {
+                rate = (s.thetadot[k].abs(), k + 1, s.t);
+            }
+        }
+        let q = relative_angles(&s.theta);
+        for (i, name) in [(1, "stance knee q1"), (4, "swing knee q4")] {
+            if q[i] < knee.0 {
+                knee = (q[i], name, s.t);
+            }
+        }
+    }
+    let _ = writeln!(
+        o,
+        "samples: {} (t = 0 .. {:.4} s)",
+        samples.len(),
+        r.end_time()
+    );
+    let _ = writeln!(
+        o,
+        "max |θ̇_d| = {:.3} rad/s (θ̇{} at t = {:.3} s)",
+        rate.0, rate.1, rate.2
+    );
+    let _ = writeln!(
+        o,
+        "min knee angle = {:.4} rad ({} at t = {:.3} s)",
+        knee.0, knee.1, knee.2
+    );
+    o
+}
+
+pub fn run(args: Args) -> Result<(), CmdError> {
+    if !(args.dt.is_finite() && args.dt > 0.0) {
+        return Err(CmdError::usage(format!(
+            "--dt must be a finite number > 0, got {}",
+            args.dt
+        )));
+    }
+    let shown = args.scenario.display().to_string();
+    let inputs = load(&args.scenario)?;
+    let model = BipedModel::new(inputs.model)
+        .map_err(|e| CmdError::usage(format!("--scenario `{shown}`: field `model`: {e}")))?;
+    let reference = Reference::new(&model, &inputs.gait, &inputs.init)
+        .map_err(|e| CmdError::usage(format!("--scenario `{shown}`: {e}")))?;
+    let end = reference.end_time();
+    let n = (end / args.dt + 1e-9).floor() as usize;
+    if n > 10_000_000 {
+        return Err(CmdError::usage(format!(
+            "--dt {} gives {} samples; use a larger interval",
+            args.dt, n
+        )));
+    }
+    let samples: Vec<RefSample> = (0..=n)
+        .map(|i| reference.sample(i as f64 * args.dt))
+        .collect();
+    let need_csv = args.csv || args.out.is_some();
+    let csv = if need_csv {
+        let mut s = csv_header();
+        s.push('\n');
+        for x in &samples {
+            csv_row(&mut s, x);
+        }
+        s
+    } else {
+        String::new()
+    };
+    if let Some(path) = &args.out {
+        std::fs::write(path, &csv).map_err(|e| {
+            CmdError::failed(format!("--out: cannot write `{}`: {e}", path.display()))
+        })?;
+    }
+    let mut text = if args.csv {
+        csv
+    } else {
+        summary(&reference, &samples, &shown)
+    };
+    if let (false, Some(path)) = (args.csv, &args.out) {
+        let _ = writeln!(text, "CSV written to `{}`", path.display());
+    }
+    write_stdout(&text)
+}
+
+/// Write to stdout; a closed pipe (`| head`) is not an error.
+fn write_stdout(text: &str) -> Result<(), CmdError> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(CmdError::failed(format!("cannot write to stdout: {e}")))
+        }
+        _ => Ok(()),
+    }
 }
