@@ -6,8 +6,10 @@
 #![allow(missing_docs)]
 
 mod model_cmd;
+mod output;
 mod reference_cmd;
 mod test_cmd;
+mod walk_cmd;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -25,6 +27,8 @@ enum Cmd {
     Model(model_cmd::Args),
     /// Sample the reference gait of a scenario (CSV).
     Reference(reference_cmd::Args),
+    /// Run a scenario in closed loop and write summary, log, events and run record.
+    Walk(walk_cmd::Args),
     /// Run the whole test suite (adds the NLopt backend when CMake is available).
     Test(test_cmd::Args),
 }
@@ -66,6 +70,7 @@ fn main() -> ExitCode {
         Cmd::Model(a) => model_cmd::run(a),
         Cmd::Reference(a) => reference_cmd::run(a),
         Cmd::Test(a) => test_cmd::run(a),
+        Cmd::Walk(a) => walk_cmd::run(a),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,

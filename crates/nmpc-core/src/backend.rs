@@ -250,6 +250,9 @@ pub(crate) fn check_positive(field: &str, v: f64) -> Result<(), SettingsError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(invalid(field, format!("must be a finite number > 0, got {v}")))
+        Err(invalid(
+            field,
+            format!("must be a finite number > 0, got {v}"),
+        ))
     }
 }

@@ -87,7 +87,11 @@ impl NmpcController {
     }
 
     /// Build with an explicit backend object (settings are still validated by the caller).
-    pub fn with_backend(model: BipedModel, settings: NmpcSettings, backend: Box<dyn OptimizerBackend>) -> Self {
+    pub fn with_backend(
+        model: BipedModel,
+        settings: NmpcSettings,
+        backend: Box<dyn OptimizerBackend>,
+    ) -> Self {
         let ocp = Ocp::from_settings(model, &settings);
         Self {
             settings,
@@ -133,18 +137,38 @@ impl NmpcController {
                 Phase::Dsp => m.inverse_dynamics_dsp_min_norm(&r.theta, &z, &z).0,
             },
             TorqueReference::InverseDynamics => match r.phase {
-                Phase::Ssp => {
-                    generalized_to_actuator(&m.inverse_dynamics_ssp(&r.theta, &r.thetadot, &r.thetaddot))
+                Phase::Ssp => generalized_to_actuator(&m.inverse_dynamics_ssp(
+                    &r.theta,
+                    &r.thetadot,
+                    &r.thetaddot,
+                )),
+                Phase::Dsp => {
+                    m.inverse_dynamics_dsp_min_norm(&r.theta, &r.thetadot, &r.thetaddot)
+                        .0
                 }
-                Phase::Dsp => m.inverse_dynamics_dsp_min_norm(&r.theta, &r.thetadot, &r.thetaddot).0,
             },
         }
     }
 
     /// Fill the OCP of the tick at time `t`, with the plant in step `step`
-    /// (its labels) at state `x0`.
-    pub fn build_ocp(&mut self, t: f64, step: usize, x0: &Vec10, reference: &dyn HorizonReference) {
-        let (np, nc, dt) = (self.settings.horizon.np, self.settings.horizon.nc, self.settings.horizon.dt);
+    /// (its labels) and contact phase `phase` at state `x0`.
+    ///
+    /// The mode sequence follows the reference's schedule, except that a rear
+    /// foot that has already left the ground (plant in SSP while the
+    /// reference still says DSP) is predicted free for the rest of that step.
+    pub fn build_ocp(
+        &mut self,
+        t: f64,
+        step: usize,
+        phase: Phase,
+        x0: &Vec10,
+        reference: &dyn HorizonReference,
+    ) {
+        let (np, nc, dt) = (
+            self.settings.horizon.np,
+            self.settings.horizon.nc,
+            self.settings.horizon.dt,
+        );
         self.ocp.t0 = t;
         self.ocp.x0 = *x0;
         self.new_input_epochs.clear();
@@ -168,10 +192,17 @@ impl NmpcController {
                     }
                 }
             }
-            let mid = reference.point(epoch, tj + 0.5 * dt);
+            let mut mid = reference.point(epoch, tj + 0.5 * dt);
+            if epoch == step && phase == Phase::Ssp {
+                mid.phase = Phase::Ssp;
+            }
             // the node at the end of this stage is pre-impact: labels of `epoch`
             let end = reference.point(epoch, tj + dt);
-            self.ocp.stages[j] = StageSpec { phase: mid.phase, impact_at_start: impact, theta_ref: end.theta };
+            self.ocp.stages[j] = StageSpec {
+                phase: mid.phase,
+                impact_at_start: impact,
+                theta_ref: end.theta,
+            };
             self.new_node_epochs.push(epoch);
             if j < nc {
                 self.ocp.tau_ref[j] = self.torque_reference(&mid);
@@ -181,8 +212,15 @@ impl NmpcController {
     }
 
     /// One control tick: build the OCP, warm-start, solve, and return a safe torque.
-    pub fn control(&mut self, t: f64, step: usize, x0: &Vec10, reference: &dyn HorizonReference) -> ControlOutput {
-        self.build_ocp(t, step, x0, reference);
+    pub fn control(
+        &mut self,
+        t: f64,
+        step: usize,
+        phase: Phase,
+        x0: &Vec10,
+        reference: &dyn HorizonReference,
+    ) -> ControlOutput {
+        self.build_ocp(t, step, phase, x0, reference);
         // warm start: shift the previous solution, keep what has the right labels
         let mut warm = false;
         if self.iterate.fits(&self.ocp) {
@@ -210,7 +248,10 @@ impl NmpcController {
                 let mut xs = vec![Vec10::zeros(); self.ocp.np()];
                 if self.ocp.rollout(&mut ws, &self.iterate.u, &mut xs).is_ok() {
                     self.iterate.x = xs;
-                    self.iterate.lambda_dyn.iter_mut().for_each(|l| *l = Vec10::zeros());
+                    self.iterate
+                        .lambda_dyn
+                        .iter_mut()
+                        .for_each(|l| *l = Vec10::zeros());
                 } else {
                     self.iterate.invalidate();
                 }
@@ -225,16 +266,29 @@ impl NmpcController {
             Err(e) => (SolveStatus::NumericalFailure, None, Some(e.to_string())),
         };
         let usable = status.is_usable()
-            && self.iterate.u.first().is_some_and(|u| u.iter().all(|v| v.is_finite()))
+            && self
+                .iterate
+                .u
+                .first()
+                .is_some_and(|u| u.iter().all(|v| v.is_finite()))
             && report.as_ref().is_some_and(|r| r.cost.is_finite());
         if usable {
             let tau = self.ocp.clip_tau(&self.iterate.u[0]);
             self.last_plan = Some((0, self.iterate.u.clone(), self.input_epochs.clone()));
-            ControlOutput { tau, status, report, fallback: false, error, warm }
+            ControlOutput {
+                tau,
+                status,
+                report,
+                fallback: false,
+                error,
+                warm,
+            }
         } else {
             // fallback: the previous plan shifted (if its labels still match), else the reference torque
             let tau = match &mut self.last_plan {
-                Some((used, plan, epochs)) if *used + 1 < plan.len() && epochs[*used + 1] == step => {
+                Some((used, plan, epochs))
+                    if *used + 1 < plan.len() && epochs[*used + 1] == step =>
+                {
                     *used += 1;
                     self.ocp.clip_tau(&plan[*used])
                 }
@@ -242,7 +296,14 @@ impl NmpcController {
             };
             self.iterate.invalidate();
             self.backend.reset();
-            ControlOutput { tau, status, report, fallback: true, error, warm }
+            ControlOutput {
+                tau,
+                status,
+                report,
+                fallback: true,
+                error,
+                warm,
+            }
         }
     }
 

@@ -39,13 +39,14 @@ pub mod slsqp;
 pub mod sqp;
 
 pub use backend::{
-    BackendSettings, Iterate, OptimizerBackend, PhaseTimes, SolveError, SolveReport, SolveStatus, Violation,
+    BackendSettings, Iterate, OptimizerBackend, PhaseTimes, SolveError, SolveReport, SolveStatus,
+    Violation,
 };
 pub use controller::{ControlOutput, ControllerError, HorizonReference, NmpcController, RefPoint};
 pub use ocp::{Ocp, OcpInstance, StageInstance, StageLinearization, StageSpec, OCP_SCHEMA};
 pub use settings::{
-    HorizonSettings, IntegratorMethod, IntegratorSettings, Limits, NmpcSettings, SettingsError, TorqueReference,
-    WeightMatrix, Weights,
+    HorizonSettings, IntegratorMethod, IntegratorSettings, Limits, NmpcSettings, SettingsError,
+    TorqueReference, WeightMatrix, Weights,
 };
 pub use slsqp::SlsqpSettings;
 pub use sqp::{SqpBackend, SqpMode, SqpSettings};

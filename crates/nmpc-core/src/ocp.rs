@@ -77,7 +77,11 @@ pub struct StageLinearization {
 
 impl Default for StageLinearization {
     fn default() -> Self {
-        Self { x_next: Vec10::zeros(), a: Mat10::zeros(), b: Mat10x5::zeros() }
+        Self {
+            x_next: Vec10::zeros(),
+            a: Mat10::zeros(),
+            b: Mat10x5::zeros(),
+        }
     }
 }
 
@@ -104,7 +108,11 @@ impl Ocp {
     /// A message naming what is wrong.
     pub fn check(&self) -> Result<(), String> {
         if self.nc() == 0 || self.np() < self.nc() {
-            return Err(format!("need Np >= Nc >= 1, got Np = {}, Nc = {}", self.np(), self.nc()));
+            return Err(format!(
+                "need Np >= Nc >= 1, got Np = {}, Nc = {}",
+                self.np(),
+                self.nc()
+            ));
         }
         if !(self.dt.is_finite() && self.dt > 0.0) {
             return Err(format!("dt must be > 0, got {}", self.dt));
@@ -146,8 +154,21 @@ impl Ocp {
         u: &Vec5,
     ) -> Result<Vec10, DynamicsError> {
         let s = &self.stages[j];
-        let xs = if s.impact_at_start { impact_switch(&self.model, &mut ws.data, x, None)? } else { *x };
-        integrate(&self.model, ws, &self.integrator, s.phase, &xs, u, self.dt, None)
+        let xs = if s.impact_at_start {
+            impact_switch(&self.model, &mut ws.data, x, None)?
+        } else {
+            *x
+        };
+        integrate(
+            &self.model,
+            ws,
+            &self.integrator,
+            s.phase,
+            &xs,
+            u,
+            self.dt,
+            None,
+        )
     }
 
     /// Evaluate and linearize stage `j` at `(x, u)`.
@@ -229,27 +250,48 @@ impl Ocp {
 
     /// Violations of the limits at `(u, x)`, as (largest, worst five by name).
     /// With `gaps`, the dynamics defects `Φ_j(x_j) − x_{j+1}` are included.
-    pub fn violations(&self, u: &[Vec5], xs: &[Vec10], gaps: Option<&[Vec10]>) -> (f64, Vec<Violation>) {
+    pub fn violations(
+        &self,
+        u: &[Vec5],
+        xs: &[Vec10],
+        gaps: Option<&[Vec10]>,
+    ) -> (f64, Vec<Violation>) {
         let mut all: Vec<Violation> = Vec::new();
         let mut push = |name: String, amount: f64| {
             // NaN counts as an infinite violation (fail closed)
-            let a = if amount.is_nan() { f64::INFINITY } else { amount };
+            let a = if amount.is_nan() {
+                f64::INFINITY
+            } else {
+                amount
+            };
             if a > 0.0 {
                 all.push(Violation { name, amount: a });
             }
         };
         for (i, ui) in u.iter().enumerate() {
             for k in 0..5 {
-                push(format!("tau{} upper, stage {i}", k + 1), ui[k] - self.tau_max[k]);
-                push(format!("tau{} lower, stage {i}", k + 1), self.tau_min[k] - ui[k]);
+                push(
+                    format!("tau{} upper, stage {i}", k + 1),
+                    ui[k] - self.tau_max[k],
+                );
+                push(
+                    format!("tau{} lower, stage {i}", k + 1),
+                    self.tau_min[k] - ui[k],
+                );
             }
         }
         for (j, x) in xs.iter().enumerate() {
             let (th, _) = split(x);
             let q = relative_angles(&th);
             for k in 0..5 {
-                push(format!("q{} upper, stage {}", k, j + 1), q[k] - self.q_max[k]);
-                push(format!("q{} lower, stage {}", k, j + 1), self.q_min[k] - q[k]);
+                push(
+                    format!("q{} upper, stage {}", k, j + 1),
+                    q[k] - self.q_max[k],
+                );
+                push(
+                    format!("q{} lower, stage {}", k, j + 1),
+                    self.q_min[k] - q[k],
+                );
             }
         }
         if let Some(g) = gaps {
@@ -336,7 +378,11 @@ impl Ocp {
                     theta_ref: std::array::from_fn(|k| s.theta_ref[k]),
                 })
                 .collect(),
-            tau_ref: self.tau_ref.iter().map(|t| std::array::from_fn(|k| t[k])).collect(),
+            tau_ref: self
+                .tau_ref
+                .iter()
+                .map(|t| std::array::from_fn(|k| t[k]))
+                .collect(),
             w1: mat_to_rows(&self.w1),
             w2: mat_to_rows(&self.w2),
             limits: Limits {
@@ -345,7 +391,8 @@ impl Ocp {
                 tau_min: self.tau_min.into(),
                 tau_max: self.tau_max.into(),
             },
-            initial_guess: initial_guess.map(|g| g.iter().map(|t| std::array::from_fn(|k| t[k])).collect()),
+            initial_guess: initial_guess
+                .map(|g| g.iter().map(|t| std::array::from_fn(|k| t[k])).collect()),
         }
     }
 
@@ -356,7 +403,10 @@ impl Ocp {
     /// [`SettingsError`] naming the bad field.
     pub fn from_instance(inst: &OcpInstance) -> Result<Self, SettingsError> {
         if inst.schema != OCP_SCHEMA {
-            return Err(invalid("schema", format!("expected \"{OCP_SCHEMA}\", got \"{}\"", inst.schema)));
+            return Err(invalid(
+                "schema",
+                format!("expected \"{OCP_SCHEMA}\", got \"{}\"", inst.schema),
+            ));
         }
         let model = BipedModel::new(inst.model).map_err(|e| invalid("model", e.to_string()))?;
         if inst.tau_ref.is_empty() {
@@ -394,7 +444,10 @@ impl Ocp {
         ocp.check().map_err(|e| invalid("instance", e))?;
         if let Some(g) = &inst.initial_guess {
             if g.len() != ocp.nc() {
-                return Err(invalid("initial_guess", format!("needs {} entries, got {}", ocp.nc(), g.len())));
+                return Err(invalid(
+                    "initial_guess",
+                    format!("needs {} entries, got {}", ocp.nc(), g.len()),
+                ));
             }
         }
         Ok(ocp)
@@ -411,7 +464,11 @@ impl Ocp {
             dt: settings.horizon.dt,
             integrator: settings.integrator,
             stages: vec![
-                StageSpec { phase: Phase::Ssp, impact_at_start: false, theta_ref: Vec5::zeros() };
+                StageSpec {
+                    phase: Phase::Ssp,
+                    impact_at_start: false,
+                    theta_ref: Vec5::zeros()
+                };
                 settings.horizon.np
             ],
             tau_ref: vec![Vec5::zeros(); settings.horizon.nc],
@@ -429,7 +486,10 @@ impl Ocp {
         Vec5::from_fn(|k, _| {
             let v = u[k];
             if v.is_nan() {
-                0.0f64.clamp(self.tau_min[k].min(self.tau_max[k]), self.tau_max[k].max(self.tau_min[k]))
+                0.0f64.clamp(
+                    self.tau_min[k].min(self.tau_max[k]),
+                    self.tau_max[k].max(self.tau_min[k]),
+                )
             } else {
                 v.max(self.tau_min[k]).min(self.tau_max[k])
             }

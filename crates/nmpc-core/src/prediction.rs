@@ -22,15 +22,18 @@
 use crate::settings::{IntegratorMethod, IntegratorSettings};
 use crate::{Mat10, Mat10x5, Vec10};
 use biped_model::{
-    actuator_to_generalized, r_matrix, switch_vector, BipedData, BipedModel, DynamicsError, Mat5, Phase,
-    Vec5,
+    actuator_to_generalized, r_matrix, switch_vector, BipedData, BipedModel, DynamicsError, Mat5,
+    Phase, Vec5,
 };
 use nalgebra::SMatrix;
 
 /// Split a state into (θ, θ̇).
 #[inline]
 pub fn split(x: &Vec10) -> (Vec5, Vec5) {
-    (x.fixed_rows::<5>(0).into_owned(), x.fixed_rows::<5>(5).into_owned())
+    (
+        x.fixed_rows::<5>(0).into_owned(),
+        x.fixed_rows::<5>(5).into_owned(),
+    )
 }
 
 /// Join (θ, θ̇) into a state.
@@ -83,7 +86,10 @@ pub struct PredictionWorkspace {
 impl PredictionWorkspace {
     /// A workspace for `model`.
     pub fn new(model: &BipedModel) -> Self {
-        Self { data: BipedData::new(model), rt: r_matrix().transpose() }
+        Self {
+            data: BipedData::new(model),
+            rt: r_matrix().transpose(),
+        }
     }
 }
 

@@ -21,7 +21,10 @@ pub enum SettingsError {
 }
 
 pub(crate) fn invalid(field: impl Into<String>, reason: impl Into<String>) -> SettingsError {
-    SettingsError::Invalid { field: field.into(), reason: reason.into() }
+    SettingsError::Invalid {
+        field: field.into(),
+        reason: reason.into(),
+    }
 }
 
 /// Prediction horizon.
@@ -85,10 +88,16 @@ impl WeightMatrix {
         let e = m.symmetric_eigenvalues();
         let min = e.iter().copied().fold(f64::INFINITY, f64::min);
         if definite && !(min > 0.0) {
-            return Err(invalid(field, format!("must be positive definite (smallest eigenvalue {min:e})")));
+            return Err(invalid(
+                field,
+                format!("must be positive definite (smallest eigenvalue {min:e})"),
+            ));
         }
         if !definite && !(min >= -1e-12) {
-            return Err(invalid(field, format!("must be positive semi-definite (smallest eigenvalue {min:e})")));
+            return Err(invalid(
+                field,
+                format!("must be positive semi-definite (smallest eigenvalue {min:e})"),
+            ));
         }
         Ok(())
     }
@@ -137,11 +146,15 @@ impl Limits {
     /// Names the first bad bound.
     pub fn validate(&self, prefix: &str) -> Result<(), SettingsError> {
         for k in 0..5 {
-            for (name, lo, hi) in
-                [("q", self.q_min[k], self.q_max[k]), ("tau", self.tau_min[k], self.tau_max[k])]
-            {
+            for (name, lo, hi) in [
+                ("q", self.q_min[k], self.q_max[k]),
+                ("tau", self.tau_min[k], self.tau_max[k]),
+            ] {
                 if !lo.is_finite() || !hi.is_finite() {
-                    return Err(invalid(format!("{prefix}.{name}_min/{name}_max[{k}]"), "must be finite"));
+                    return Err(invalid(
+                        format!("{prefix}.{name}_min/{name}_max[{k}]"),
+                        "must be finite",
+                    ));
                 }
                 if lo > hi {
                     return Err(invalid(
@@ -195,13 +208,19 @@ impl NmpcSettings {
             return Err(invalid("horizon.nc", "must be at least 1"));
         }
         if h.np < h.nc {
-            return Err(invalid("horizon.np", format!("Np = {} must be >= Nc = {}", h.np, h.nc)));
+            return Err(invalid(
+                "horizon.np",
+                format!("Np = {} must be >= Nc = {}", h.np, h.nc),
+            ));
         }
         if h.np > 1000 {
             return Err(invalid("horizon.np", "must be at most 1000"));
         }
         if !(h.dt.is_finite() && h.dt > 0.0) {
-            return Err(invalid("horizon.dt", format!("must be a finite number > 0, got {}", h.dt)));
+            return Err(invalid(
+                "horizon.dt",
+                format!("must be a finite number > 0, got {}", h.dt),
+            ));
         }
         if self.integrator.substeps < 1 {
             return Err(invalid("integrator.substeps", "must be at least 1"));

@@ -39,7 +39,13 @@ pub struct SlsqpSettings {
 
 impl Default for SlsqpSettings {
     fn default() -> Self {
-        Self { max_eval: 500, time_limit: 5.0, ftol_rel: 1e-10, xtol_rel: 1e-8, constraint_tol: 1e-8 }
+        Self {
+            max_eval: 500,
+            time_limit: 5.0,
+            ftol_rel: 1e-10,
+            xtol_rel: 1e-8,
+            constraint_tol: 1e-8,
+        }
     }
 }
 
@@ -67,12 +73,19 @@ pub const ENABLE_HINT: &str = "install CMake (`apt-get install -y cmake`) and ru
     `slsqp` feature, e.g. `cargo xtask-nlopt walk --backend slsqp`";
 
 #[cfg(not(feature = "slsqp"))]
-pub(crate) fn build(_s: SlsqpSettings) -> Result<Box<dyn crate::backend::OptimizerBackend>, SolveError> {
-    Err(SolveError::NotBuilt { name: "slsqp", hint: ENABLE_HINT })
+pub(crate) fn build(
+    _s: SlsqpSettings,
+) -> Result<Box<dyn crate::backend::OptimizerBackend>, SolveError> {
+    Err(SolveError::NotBuilt {
+        name: "slsqp",
+        hint: ENABLE_HINT,
+    })
 }
 
 #[cfg(feature = "slsqp")]
-pub(crate) fn build(s: SlsqpSettings) -> Result<Box<dyn crate::backend::OptimizerBackend>, SolveError> {
+pub(crate) fn build(
+    s: SlsqpSettings,
+) -> Result<Box<dyn crate::backend::OptimizerBackend>, SolveError> {
     Ok(Box::new(imp::SlsqpBackend::new(s)))
 }
 
@@ -82,7 +95,9 @@ pub use imp::SlsqpBackend;
 #[cfg(feature = "slsqp")]
 mod imp {
     use super::SlsqpSettings;
-    use crate::backend::{Iterate, OptimizerBackend, PhaseTimes, SolveError, SolveReport, SolveStatus};
+    use crate::backend::{
+        Iterate, OptimizerBackend, PhaseTimes, SolveError, SolveReport, SolveStatus,
+    };
     use crate::ocp::{Ocp, StageLinearization};
     use crate::prediction::{split, PredictionWorkspace};
     use crate::sqp::cold_start;
@@ -218,7 +233,12 @@ mod imp {
             Ok(f)
         }
 
-        fn constraints(&mut self, out: &mut [f64], uflat: &[f64], grad: Option<&mut [f64]>) -> Result<(), String> {
+        fn constraints(
+            &mut self,
+            out: &mut [f64],
+            uflat: &[f64],
+            grad: Option<&mut [f64]>,
+        ) -> Result<(), String> {
             self.ensure(uflat)?;
             let ocp = self.ocp;
             let np = ocp.np();
@@ -281,7 +301,9 @@ mod imp {
                 match r {
                     Ok(Ok(f)) if f.is_finite() => f,
                     Ok(Ok(_)) => {
-                        c.borrow_mut().error.get_or_insert_with(|| "non-finite objective".into());
+                        c.borrow_mut()
+                            .error
+                            .get_or_insert_with(|| "non-finite objective".into());
                         PENALTY
                     }
                     Ok(Err(e)) => {
@@ -305,31 +327,43 @@ mod imp {
                 && opt.set_maxtime(self.settings.time_limit).is_ok()
                 && opt.set_ftol_rel(self.settings.ftol_rel).is_ok()
                 && opt.set_xtol_rel(self.settings.xtol_rel).is_ok();
-            let cons = |out: &mut [f64], u: &[f64], g: Option<&mut [f64]>, c: &mut &RefCell<Eval>| {
-                let r = catch_unwind(AssertUnwindSafe(|| c.borrow_mut().constraints(out, u, g)));
-                let failed = !matches!(r, Ok(Ok(())));
-                if failed {
-                    if let Ok(mut e) = c.try_borrow_mut() {
-                        e.error.get_or_insert_with(|| match r {
-                            Ok(Err(m)) => m,
-                            _ => "panic in constraints".into(),
-                        });
+            let cons =
+                |out: &mut [f64], u: &[f64], g: Option<&mut [f64]>, c: &mut &RefCell<Eval>| {
+                    let r =
+                        catch_unwind(AssertUnwindSafe(|| c.borrow_mut().constraints(out, u, g)));
+                    let failed = !matches!(r, Ok(Ok(())));
+                    if failed {
+                        if let Ok(mut e) = c.try_borrow_mut() {
+                            e.error.get_or_insert_with(|| match r {
+                                Ok(Err(m)) => m,
+                                _ => "panic in constraints".into(),
+                            });
+                        }
+                        out.iter_mut().for_each(|v| *v = PENALTY);
                     }
-                    out.iter_mut().for_each(|v| *v = PENALTY);
-                }
-            };
+                };
             let tols = vec![self.settings.constraint_tol; 10 * np];
-            let ok = ok && opt.add_inequality_mconstraint(10 * np, cons, &cell, &tols).is_ok();
+            let ok = ok
+                && opt
+                    .add_inequality_mconstraint(10 * np, cons, &cell, &tols)
+                    .is_ok();
             if !ok {
-                return Err(SolveError::InvalidProblem("NLopt rejected the problem setup".into()));
+                return Err(SolveError::InvalidProblem(
+                    "NLopt rejected the problem setup".into(),
+                ));
             }
             // contradictory bounds: NLopt would report invalid arguments
-            let contradictory = (0..5).any(|k| ocp.tau_min[k] > ocp.tau_max[k] || ocp.q_min[k] > ocp.q_max[k]);
+            let contradictory =
+                (0..5).any(|k| ocp.tau_min[k] > ocp.tau_max[k] || ocp.q_min[k] > ocp.q_max[k]);
             let mut x: Vec<f64> = it.u.iter().flat_map(|u| u.iter().copied()).collect();
             for k in 0..n {
                 x[k] = x[k].max(lb[k].min(ub[k])).min(ub[k].max(lb[k]));
             }
-            let result = if contradictory { Err((FailState::InvalidArgs, f64::NAN)) } else { opt.optimize(&mut x) };
+            let result = if contradictory {
+                Err((FailState::InvalidArgs, f64::NAN))
+            } else {
+                opt.optimize(&mut x)
+            };
             drop(opt);
             let mut ev = cell.into_inner();
             let mut status = match result {
@@ -344,7 +378,11 @@ mod imp {
                 status = SolveStatus::NumericalFailure;
             }
             // evaluate the returned point (or the best feasible one seen)
-            let final_u = if ev.ensure(&x).is_ok() { x.clone() } else { vec![f64::NAN; n] };
+            let final_u = if ev.ensure(&x).is_ok() {
+                x.clone()
+            } else {
+                vec![f64::NAN; n]
+            };
             let mut report = SolveReport::new(status);
             if ev.ensure(&final_u).is_ok() {
                 let (viol, worst) = ocp.violations(&ev.u, &ev.x, None);
@@ -358,7 +396,11 @@ mod imp {
                         SolveStatus::Infeasible
                     };
                 }
-                let (viol, worst) = if ev.last_u != final_u { ocp.violations(&ev.u, &ev.x, None) } else { (viol, worst) };
+                let (viol, worst) = if ev.last_u != final_u {
+                    ocp.violations(&ev.u, &ev.x, None)
+                } else {
+                    (viol, worst)
+                };
                 it.u.clone_from(&ev.u);
                 it.x.clone_from(&ev.x);
                 it.lambda_dyn = vec![Vec10::zeros(); np];

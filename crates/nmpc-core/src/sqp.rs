@@ -178,7 +178,10 @@ impl MsQp {
             a: CscMatrix::new(m, n, vec![0; n + 1], vec![], vec![]),
             q: vec![0.0; n],
             b: vec![0.0; m],
-            cones: vec![SupportedConeT::ZeroConeT(10 * np), SupportedConeT::NonnegativeConeT(10 * np + 10 * nc)],
+            cones: vec![
+                SupportedConeT::ZeroConeT(10 * np),
+                SupportedConeT::NonnegativeConeT(10 * np + 10 * nc),
+            ],
             solver: None,
         };
         qp.fill_p(ocp, reg);
@@ -196,7 +199,8 @@ impl MsQp {
             for c in 0..5 {
                 for r in 0..=c {
                     p.rowval.push(5 * i + r);
-                    p.nzval.push(2.0 * ocp.w1[(r, c)] + if r == c { reg } else { 0.0 });
+                    p.nzval
+                        .push(2.0 * ocp.w1[(r, c)] + if r == c { reg } else { 0.0 });
                 }
                 p.colptr.push(p.rowval.len());
             }
@@ -207,7 +211,8 @@ impl MsQp {
                 if c < 5 {
                     for r in 0..=c {
                         p.rowval.push(off + 10 * j + r);
-                        p.nzval.push(2.0 * ocp.w2[(r, c)] + if r == c { reg } else { 0.0 });
+                        p.nzval
+                            .push(2.0 * ocp.w2[(r, c)] + if r == c { reg } else { 0.0 });
                     }
                 } else {
                     p.rowval.push(off + 10 * j + c);
@@ -314,9 +319,15 @@ impl MsQp {
     fn solve(&mut self, s: &SqpSettings) -> Result<(SolverStatus, u32), String> {
         match &mut self.solver {
             Some(solver) => {
-                solver.update_q(&self.q).map_err(|e| format!("clarabel update_q: {e:?}"))?;
-                solver.update_b(&self.b).map_err(|e| format!("clarabel update_b: {e:?}"))?;
-                solver.update_A(&self.a).map_err(|e| format!("clarabel update_A: {e:?}"))?;
+                solver
+                    .update_q(&self.q)
+                    .map_err(|e| format!("clarabel update_q: {e:?}"))?;
+                solver
+                    .update_b(&self.b)
+                    .map_err(|e| format!("clarabel update_b: {e:?}"))?;
+                solver
+                    .update_A(&self.a)
+                    .map_err(|e| format!("clarabel update_A: {e:?}"))?;
             }
             None => {
                 let solver = DefaultSolver::new(
@@ -411,7 +422,13 @@ impl SqpBackend {
 
 /// Scaled stationarity, complementarity of the multipliers `y` at the
 /// linearization point, and the max bound violation.
-fn kkt_measures(ocp: &Ocp, u: &[Vec5], x: &[Vec10], lin: &[StageLinearization], y: &[f64]) -> (f64, f64) {
+fn kkt_measures(
+    ocp: &Ocp,
+    u: &[Vec5],
+    x: &[Vec10],
+    lin: &[StageLinearization],
+    y: &[f64],
+) -> (f64, f64) {
     let (np, nc) = (ocp.np(), ocp.nc());
     let (q_u, q_l, t_u, t_l) = (10 * np, 15 * np, 20 * np, 20 * np + 5 * nc);
     let yd = |j: usize| Vec10::from_fn(|r, _| y[10 * j + r]);
@@ -525,7 +542,10 @@ impl OptimizerBackend for SqpBackend {
         let mut times = PhaseTimes::default();
         let mut report = SolveReport::new(SolveStatus::MaxIterations);
         let ws = self.ws.as_mut().expect("workspace");
-        if !it.fits(ocp) || !it.u.iter().all(|u| u.iter().all(|v| v.is_finite())) || !all_finite(&it.x) {
+        if !it.fits(ocp)
+            || !it.u.iter().all(|u| u.iter().all(|v| v.is_finite()))
+            || !all_finite(&it.x)
+        {
             cold_start(ocp, ws, it);
             self.y_valid = false;
         } else if it.lambda_dyn.len() == np && self.y_valid {
@@ -557,7 +577,10 @@ impl OptimizerBackend for SqpBackend {
             let mut fail = false;
             for j in 0..np {
                 let u = it.u[ocp.input_index(j)];
-                if ocp.linearize_stage(ws, j, &xprev, &u, &mut self.lin[j]).is_err() {
+                if ocp
+                    .linearize_stage(ws, j, &xprev, &u, &mut self.lin[j])
+                    .is_err()
+                {
                     fail = true;
                     break;
                 }
@@ -603,7 +626,9 @@ impl OptimizerBackend for SqpBackend {
                     status = Some(SolveStatus::Infeasible);
                     break;
                 }
-                SolverStatus::MaxIterations | SolverStatus::MaxTime | SolverStatus::InsufficientProgress => {
+                SolverStatus::MaxIterations
+                | SolverStatus::MaxTime
+                | SolverStatus::InsufficientProgress => {
                     // accept a finite step of reduced accuracy only if it is finite
                 }
                 _ => {
@@ -652,7 +677,8 @@ impl OptimizerBackend for SqpBackend {
                     evals += np;
                     if ok && all_finite(&self.trial_gaps) {
                         let f = ocp.cost(&self.trial_u, &self.trial_x);
-                        let inf = infeasibility_l1(ocp, &self.trial_u, &self.trial_x, &self.trial_gaps);
+                        let inf =
+                            infeasibility_l1(ocp, &self.trial_u, &self.trial_x, &self.trial_gaps);
                         let phi = f + mu * inf;
                         if phi <= phi0 + s.armijo * alpha * dphi.min(0.0) || alpha <= s.min_step {
                             break;
@@ -672,7 +698,11 @@ impl OptimizerBackend for SqpBackend {
             }
             linearized_at_current = false;
             for (yv, zv) in self.y.iter_mut().zip(&sol.z) {
-                *yv = if self.y_valid { (1.0 - alpha) * *yv + alpha * zv } else { *zv };
+                *yv = if self.y_valid {
+                    (1.0 - alpha) * *yv + alpha * zv
+                } else {
+                    *zv
+                };
             }
             self.y_valid = true;
             if s.mode == SqpMode::RealTimeIteration && iter + 1 >= max_iter {

@@ -8,13 +8,24 @@ use nmpc_core::prediction::{join, PredictionWorkspace};
 use nmpc_core::*;
 use proptest::prelude::*;
 
-fn check_stage(phase: Phase, impact: bool, substeps: usize, th: Vec5, v: Vec5, tau: Vec5) -> Result<(), TestCaseError> {
+fn check_stage(
+    phase: Phase,
+    impact: bool,
+    substeps: usize,
+    th: Vec5,
+    v: Vec5,
+    tau: Vec5,
+) -> Result<(), TestCaseError> {
     let mut ocp = common::hold_posture(2, 1, phase);
     ocp.integrator.substeps = substeps;
     ocp.stages[0].phase = phase;
     ocp.stages[0].impact_at_start = impact;
     let m = common::model();
-    let v = if phase == Phase::Dsp && !impact { common::project(&m, &th, &v) } else { v };
+    let v = if phase == Phase::Dsp && !impact {
+        common::project(&m, &th, &v)
+    } else {
+        v
+    };
     let x = join(&th, &v);
     let mut ws = PredictionWorkspace::new(&ocp.model);
     let mut lin = StageLinearization::default();
@@ -27,7 +38,9 @@ fn check_stage(phase: Phase, impact: bool, substeps: usize, th: Vec5, v: Vec5, t
         let mut xm = x;
         xp[k] += h;
         xm[k] -= h;
-        let fd = (ocp.stage(&mut ws, 0, &xp, &tau).unwrap() - ocp.stage(&mut ws, 0, &xm, &tau).unwrap()) / (2.0 * h);
+        let fd = (ocp.stage(&mut ws, 0, &xp, &tau).unwrap()
+            - ocp.stage(&mut ws, 0, &xm, &tau).unwrap())
+            / (2.0 * h);
         let an = lin.a.column(k);
         let err = (fd - an).amax();
         // central differences: O(h²) truncation + O(eps/h) roundoff ≈ 1e-9 relative
@@ -38,7 +51,9 @@ fn check_stage(phase: Phase, impact: bool, substeps: usize, th: Vec5, v: Vec5, t
         let mut um = tau;
         up[k] += h;
         um[k] -= h;
-        let fd = (ocp.stage(&mut ws, 0, &x, &up).unwrap() - ocp.stage(&mut ws, 0, &x, &um).unwrap()) / (2.0 * h);
+        let fd = (ocp.stage(&mut ws, 0, &x, &up).unwrap()
+            - ocp.stage(&mut ws, 0, &x, &um).unwrap())
+            / (2.0 * h);
         let an = lin.b.column(k);
         prop_assert!((fd - an).amax() <= 1e-6 * (1.0 + an.amax()), "B column {k}");
     }
@@ -82,7 +97,9 @@ fn euler_stage_jacobians_match_finite_differences() {
         let mut xm = x;
         xp[k] += 1e-6;
         xm[k] -= 1e-6;
-        let fd = (ocp.stage(&mut ws, 0, &xp, &tau).unwrap() - ocp.stage(&mut ws, 0, &xm, &tau).unwrap()) / 2e-6;
+        let fd = (ocp.stage(&mut ws, 0, &xp, &tau).unwrap()
+            - ocp.stage(&mut ws, 0, &xm, &tau).unwrap())
+            / 2e-6;
         assert!((fd - lin.a.column(k)).amax() < 1e-6);
     }
 }

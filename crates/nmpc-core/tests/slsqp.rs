@@ -7,7 +7,9 @@ use biped_model::Phase;
 use nmpc_core::*;
 
 fn slsqp() -> Box<dyn OptimizerBackend> {
-    BackendSettings::Slsqp(SlsqpSettings::default()).build().unwrap()
+    BackendSettings::Slsqp(SlsqpSettings::default())
+        .build()
+        .unwrap()
 }
 
 #[test]
@@ -26,7 +28,12 @@ fn slsqp_and_sqp_reach_the_same_optimum() {
         assert_eq!(rs.status, SolveStatus::Converged);
         assert!(matches!(rn.status, SolveStatus::Converged), "{rn:?}");
         let rel = (rs.cost - rn.cost).abs() / rs.cost.abs().max(1e-12);
-        assert!(rel <= 1e-4, "cost sqp {} slsqp {} rel {rel:e}", rs.cost, rn.cost);
+        assert!(
+            rel <= 1e-4,
+            "cost sqp {} slsqp {} rel {rel:e}",
+            rs.cost,
+            rn.cost
+        );
         assert!(rn.max_violation <= 1e-6);
         for (a, b) in it_s.u.iter().zip(&it_n.u) {
             assert!((a - b).amax() < 0.5, "torques differ: {a} vs {b}");
@@ -57,9 +64,18 @@ fn slsqp_nan_is_an_error_never_converged() {
 #[test]
 fn slsqp_time_budget_is_honored() {
     let ocp = common::hold_posture(40, 20, Phase::Ssp);
-    let s = SlsqpSettings { time_limit: 1e-4, ..SlsqpSettings::default() };
+    let s = SlsqpSettings {
+        time_limit: 1e-4,
+        ..SlsqpSettings::default()
+    };
     let mut nl = BackendSettings::Slsqp(s).build().unwrap();
     let mut it = Iterate::default();
     let r = nl.solve(&ocp, &mut it).unwrap();
-    assert!(matches!(r.status, SolveStatus::TimeLimit | SolveStatus::MaxIterations), "{r:?}");
+    assert!(
+        matches!(
+            r.status,
+            SolveStatus::TimeLimit | SolveStatus::MaxIterations
+        ),
+        "{r:?}"
+    );
 }

@@ -17,13 +17,20 @@ fn solve(ocp: &Ocp, s: SqpSettings) -> (SolveReport, Iterate) {
 fn assert_limits(ocp: &Ocp, it: &Iterate) {
     for u in &it.u {
         for k in 0..5 {
-            assert!(u[k] <= ocp.tau_max[k] + 1e-7 && u[k] >= ocp.tau_min[k] - 1e-7, "tau {u}");
+            assert!(
+                u[k] <= ocp.tau_max[k] + 1e-7 && u[k] >= ocp.tau_min[k] - 1e-7,
+                "tau {u}"
+            );
         }
     }
     for x in &it.x {
         let q = relative_angles(&split(x).0);
         for k in 0..5 {
-            assert!(q[k] <= ocp.q_max[k] + 1e-7 && q[k] >= ocp.q_min[k] - 1e-7, "q{k} = {}", q[k]);
+            assert!(
+                q[k] <= ocp.q_max[k] + 1e-7 && q[k] >= ocp.q_min[k] - 1e-7,
+                "q{k} = {}",
+                q[k]
+            );
         }
     }
 }
@@ -38,8 +45,16 @@ fn converges_with_small_kkt_residual_in_each_phase() {
         let s = common::sqp_converged();
         let (r, it) = solve(&ocp, s.clone());
         assert_eq!(r.status, SolveStatus::Converged, "{phase:?}: {r:?}");
-        assert!(r.kkt_residual <= s.tol_dual, "{phase:?}: kkt {}", r.kkt_residual);
-        assert!(r.max_violation <= s.tol_primal, "{phase:?}: viol {}", r.max_violation);
+        assert!(
+            r.kkt_residual <= s.tol_dual,
+            "{phase:?}: kkt {}",
+            r.kkt_residual
+        );
+        assert!(
+            r.max_violation <= s.tol_primal,
+            "{phase:?}: viol {}",
+            r.max_violation
+        );
         assert!(r.cost.is_finite() && r.iterations >= 1);
         assert_limits(&ocp, &it);
         // the optimum beats the reference torque applied open loop
@@ -61,8 +76,14 @@ fn active_joint_limit_is_respected() {
     let (r, it) = solve(&ocp, common::sqp_converged());
     assert_eq!(r.status, SolveStatus::Converged, "{r:?}");
     assert_limits(&ocp, &it);
-    let qmin = it.x.iter().map(|x| relative_angles(&split(x).0)[4]).fold(f64::INFINITY, f64::min);
-    assert!((qmin - 0.3).abs() < 1e-6, "limit should be active, min q4 = {qmin}");
+    let qmin =
+        it.x.iter()
+            .map(|x| relative_angles(&split(x).0)[4])
+            .fold(f64::INFINITY, f64::min);
+    assert!(
+        (qmin - 0.3).abs() < 1e-6,
+        "limit should be active, min q4 = {qmin}"
+    );
 }
 
 #[test]
@@ -96,7 +117,10 @@ fn nan_input_is_an_error_never_converged() {
     ocp.stages[3].theta_ref[2] = f64::NAN;
     let mut b = SqpBackend::new(common::sqp_converged());
     let mut it = Iterate::default();
-    assert!(matches!(b.solve(&ocp, &mut it), Err(SolveError::InvalidProblem(_))));
+    assert!(matches!(
+        b.solve(&ocp, &mut it),
+        Err(SolveError::InvalidProblem(_))
+    ));
     let mut ocp = common::hold_posture(10, 5, Phase::Ssp);
     ocp.w1[(0, 0)] = f64::NAN;
     assert!(b.solve(&ocp, &mut it).is_err());
@@ -112,7 +136,10 @@ fn nan_input_is_an_error_never_converged() {
 #[test]
 fn time_budget_is_honored() {
     let ocp = common::hold_posture(40, 20, Phase::Ssp);
-    let s = SqpSettings { time_limit: 1e-9, ..common::sqp_converged() };
+    let s = SqpSettings {
+        time_limit: 1e-9,
+        ..common::sqp_converged()
+    };
     let (r, _) = solve(&ocp, s);
     assert_eq!(r.status, SolveStatus::TimeLimit);
     assert_eq!(r.iterations, 0);
@@ -121,7 +148,10 @@ fn time_budget_is_honored() {
 #[test]
 fn iteration_cap_returns_max_iterations_with_finite_iterate() {
     let ocp = common::across_touchdown(20, 10, 5);
-    let s = SqpSettings { max_iter: 1, ..common::sqp_converged() };
+    let s = SqpSettings {
+        max_iter: 1,
+        ..common::sqp_converged()
+    };
     let (r, it) = solve(&ocp, s);
     assert_eq!(r.status, SolveStatus::MaxIterations);
     assert!(it.u.iter().all(|u| u.iter().all(|v| v.is_finite())));
@@ -130,7 +160,10 @@ fn iteration_cap_returns_max_iterations_with_finite_iterate() {
 #[test]
 fn rti_mode_takes_one_step_and_converges_over_ticks() {
     let ocp = common::hold_posture(20, 10, Phase::Ssp);
-    let s = SqpSettings { mode: SqpMode::RealTimeIteration, ..common::sqp_converged() };
+    let s = SqpSettings {
+        mode: SqpMode::RealTimeIteration,
+        ..common::sqp_converged()
+    };
     let mut b = SqpBackend::new(s);
     let mut it = Iterate::default();
     let (conv, _) = solve(&ocp, common::sqp_converged());
@@ -142,13 +175,23 @@ fn rti_mode_takes_one_step_and_converges_over_ticks() {
         if k == 0 {
             assert_eq!(r.status, SolveStatus::RealTimeIteration);
         }
-        assert!(matches!(r.status, SolveStatus::RealTimeIteration | SolveStatus::Converged), "{r:?}");
+        assert!(
+            matches!(
+                r.status,
+                SolveStatus::RealTimeIteration | SolveStatus::Converged
+            ),
+            "{r:?}"
+        );
         assert!(r.iterations <= 1);
         last = r.cost;
         let _ = k;
     }
     // repeated RTI steps on the same problem reach the converged cost
-    assert!((last - conv.cost).abs() <= 1e-6 * conv.cost.abs().max(1.0), "{last} vs {}", conv.cost);
+    assert!(
+        (last - conv.cost).abs() <= 1e-6 * conv.cost.abs().max(1.0),
+        "{last} vs {}",
+        conv.cost
+    );
 }
 
 #[test]
@@ -159,7 +202,12 @@ fn warm_start_needs_no_more_iterations_than_cold() {
     // warm start from the solution of the same problem: converges at once
     let warm = b.solve(&ocp, &mut it).unwrap();
     assert_eq!(warm.status, SolveStatus::Converged);
-    assert!(warm.iterations <= cold.iterations, "warm {} cold {}", warm.iterations, cold.iterations);
+    assert!(
+        warm.iterations <= cold.iterations,
+        "warm {} cold {}",
+        warm.iterations,
+        cold.iterations
+    );
 }
 
 #[test]

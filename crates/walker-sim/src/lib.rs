@@ -1,1 +1,38 @@
-//! placeholder
+//! # walker-sim: the closed-loop walking simulation
+//!
+//! The plant is the hybrid model of spec Sections 7–10 with its own ("true")
+//! parameters, joint friction (seed eq. 21, `T_f = 5 sgn(θ̇) + 0.6 θ̇` with the
+//! sign smoothed as `tanh(θ̇/ε)` inside the integrator) and pushes. Each
+//! sensor period (`simulation.dt`, RK4):
+//!
+//! ```text
+//! τ = sat(τ_NMPC − R⁻ᵀ T̂_d)                       (seed eq. 19; τ_NMPC held over the control period)
+//! SSP: D θ̈ + H + G = Rᵀτ + T_ext                  touchdown located by bisection when tip_y crosses 0 downward
+//! impact:  θ̇⁺ = θ̇⁻ + D⁻¹JᵀΛ,  switch θ ← T_sw θ, θ̇ ← T_sw θ̇⁺
+//! DSP: [D −Jᵀ; J 0][θ̈; λ] = [Rᵀτ + T_ext − H − G; −J̇θ̇ − 2αJθ̇ − β²(tip − foot)]   (Baumgarte)
+//! lift-off at the scheduled time, or early when λ_y ≤ 0
+//! ```
+//!
+//! The observer runs at the sensor rate; the NMPC at the control rate. The
+//! true lumped disturbance logged as `td_true` is what the nominal model does
+//! not explain: `D̄θ̈ + H̄ + Ḡ − Rᵀτ − Jᵀλ` (friction, pushes and parameter
+//! mismatch together). Physical checks (normal forces, friction cones,
+//! landing impulse, joint limits) are counted, and falls stop the run.
+//!
+//! The same scenario gives the same result bit for bit: no randomness, no
+//! threads, fixed-order arithmetic. This crate reads no files: scenarios are
+//! parsed from text ([`Scenario::from_ron`]) and results are returned in memory.
+
+mod plant;
+mod scenario;
+mod sim;
+
+pub use plant::{Plant, PlantError, PlantEvent, PlantOutputs, PlantState};
+pub use scenario::{
+    FallSettings, FrictionKind, FrictionSettings, Mismatch, ObserverConfig, PlantSettings, Push,
+    PushPoint, Scenario, ScenarioError, SimSettings,
+};
+pub use sim::{
+    Distribution, Event, LogRow, ReferenceAdapter, RunOptions, RunResult, SimError, Simulation,
+    Summary,
+};

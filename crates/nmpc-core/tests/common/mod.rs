@@ -1,7 +1,9 @@
 //! Shared builders of test problems.
 #![allow(dead_code, missing_docs)]
 
-use biped_model::{generalized_to_actuator, seed_initial_state, BipedModel, ModelParams, Phase, Vec5};
+use biped_model::{
+    generalized_to_actuator, seed_initial_state, BipedModel, ModelParams, Phase, Vec5,
+};
 use nmpc_core::prediction::join;
 use nmpc_core::*;
 
@@ -12,8 +14,14 @@ pub fn model() -> BipedModel {
 pub fn settings(np: usize, nc: usize, solver: BackendSettings) -> NmpcSettings {
     NmpcSettings {
         horizon: HorizonSettings { np, nc, dt: 0.01 },
-        integrator: IntegratorSettings { method: IntegratorMethod::Rk4, substeps: 1 },
-        weights: Weights { w1: WeightMatrix::Diagonal([1e-3; 5]), w2: WeightMatrix::Diagonal([100.0; 5]) },
+        integrator: IntegratorSettings {
+            method: IntegratorMethod::Rk4,
+            substeps: 1,
+        },
+        weights: Weights {
+            w1: WeightMatrix::Diagonal([1e-3; 5]),
+            w2: WeightMatrix::Diagonal([100.0; 5]),
+        },
         torque_reference: TorqueReference::InverseDynamics,
         limits: Limits::spec_defaults(),
         solver,
@@ -21,24 +29,42 @@ pub fn settings(np: usize, nc: usize, solver: BackendSettings) -> NmpcSettings {
 }
 
 pub fn sqp_converged() -> SqpSettings {
-    SqpSettings { tol_primal: 1e-8, tol_dual: 1e-7, tol_compl: 1e-7, max_iter: 50, ..SqpSettings::default() }
+    SqpSettings {
+        tol_primal: 1e-8,
+        tol_dual: 1e-7,
+        tol_compl: 1e-7,
+        max_iter: 50,
+        ..SqpSettings::default()
+    }
 }
 
 /// Hold the seed posture in SSP from a perturbed state.
 pub fn hold_posture(np: usize, nc: usize, phase: Phase) -> Ocp {
     let m = model();
     let (th, _) = seed_initial_state();
-    let mut ocp = Ocp::from_settings(m.clone(), &settings(np, nc, BackendSettings::Sqp(sqp_converged())));
+    let mut ocp = Ocp::from_settings(
+        m.clone(),
+        &settings(np, nc, BackendSettings::Sqp(sqp_converged())),
+    );
     let th0 = th + Vec5::new(0.02, -0.03, 0.01, 0.02, -0.01);
     let v0 = Vec5::new(0.1, -0.2, 0.05, 0.3, -0.1);
-    let v0 = if phase == Phase::Dsp { project(&m, &th0, &v0) } else { v0 };
+    let v0 = if phase == Phase::Dsp {
+        project(&m, &th0, &v0)
+    } else {
+        v0
+    };
     ocp.x0 = join(&th0, &v0);
     for s in ocp.stages.iter_mut() {
         s.phase = phase;
         s.theta_ref = th;
     }
     let g = generalized_to_actuator(&m.gravity_vector(&th));
-    let g = if phase == Phase::Dsp { m.inverse_dynamics_dsp_min_norm(&th, &Vec5::zeros(), &Vec5::zeros()).0 } else { g };
+    let g = if phase == Phase::Dsp {
+        m.inverse_dynamics_dsp_min_norm(&th, &Vec5::zeros(), &Vec5::zeros())
+            .0
+    } else {
+        g
+    };
     for t in ocp.tau_ref.iter_mut() {
         *t = g;
     }
@@ -65,7 +91,11 @@ pub fn across_touchdown(np: usize, nc: usize, k: usize) -> Ocp {
             ocp.stages[j].impact_at_start = j == k;
         }
         // the node at the end of stage j is pre-impact only if the impact is at j+1
-        ocp.stages[j].theta_ref = if j + 1 >= k && j + 1 != k || j >= k { th_new } else { th };
+        ocp.stages[j].theta_ref = if j + 1 >= k && j + 1 != k || j >= k {
+            th_new
+        } else {
+            th
+        };
         if j < nc && j >= k {
             ocp.tau_ref[j] = tau_dsp;
         }

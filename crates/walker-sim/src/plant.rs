@@ -1,0 +1,354 @@
+//! The simulated robot: the hybrid model with its own ("true") parameters,
+//! joint friction, pushes, event-located touchdown, impact, leg switch, DSP
+//! with Baumgarte drift control, and lift-off.
+
+use crate::scenario::{FrictionKind, FrictionSettings, Push, PushPoint, SimSettings};
+use biped_model::{
+    actuator_to_generalized, r_matrix, switch_legs, BipedData, BipedModel, DynamicsError, Phase,
+    Vec2, Vec5,
+};
+use thiserror::Error;
+
+/// A failure of the plant integration.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum PlantError {
+    /// The dynamics failed (non-finite state, singular matrix).
+    #[error("plant dynamics at t = {t:.4} s: {source}")]
+    Dynamics {
+        /// Time.
+        t: f64,
+        /// Cause.
+        source: DynamicsError,
+    },
+}
+
+/// Something that happened during a plant step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PlantEvent {
+    /// The swing tip touched the ground: impact and leg switch applied.
+    Touchdown {
+        /// Located time [s].
+        t: f64,
+        /// Index of the step that ended.
+        step: usize,
+        /// World x of the landed foot [m].
+        foot_x: f64,
+        /// Impulse on the landing foot (x, y) [N s].
+        impulse: Vec2,
+        /// Kinetic energy before and after the impact [J].
+        kinetic_energy: (f64, f64),
+        /// Residual tip height at the located time [m].
+        residual_height: f64,
+    },
+    /// The rear foot left the ground.
+    Liftoff {
+        /// Time [s].
+        t: f64,
+        /// Step index.
+        step: usize,
+        /// True if it left before the schedule because λ_y reached 0.
+        early: bool,
+    },
+}
+
+/// The plant's hybrid state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantState {
+    /// Time [s].
+    pub t: f64,
+    /// Angles (labels of the current step).
+    pub theta: Vec5,
+    /// Rates.
+    pub thetadot: Vec5,
+    /// Contact phase.
+    pub phase: Phase,
+    /// Step index (number of touchdowns so far).
+    pub step: usize,
+    /// World position of the stance foot.
+    pub stance_foot: Vec2,
+    /// World position where the rear (constrained) foot is held in DSP.
+    pub rear_foot: Vec2,
+}
+
+/// Forces and disturbances at the end of a plant step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PlantOutputs {
+    /// Accelerations.
+    pub thetaddot: Vec5,
+    /// Rear-foot force in DSP (zero in SSP) [N].
+    pub lambda: Vec2,
+    /// Stance-foot ground reaction [N].
+    pub stance_force: Vec2,
+    /// External generalized disturbance (friction + pushes) [N m].
+    pub external: Vec5,
+    /// Generalized actuator torque `Rᵀτ` under which these outputs were
+    /// computed (relabelled by `T_switch` after a touchdown).
+    pub applied: Vec5,
+}
+
+/// The simulated robot.
+pub struct Plant {
+    model: BipedModel,
+    data: BipedData,
+    state: PlantState,
+    friction: FrictionSettings,
+    pushes: Vec<Push>,
+    baumgarte: [f64; 2],
+    arm_height: f64,
+    armed: bool,
+    outputs: PlantOutputs,
+}
+
+impl Plant {
+    /// A plant at `state` with the true `model`.
+    pub fn new(
+        model: BipedModel,
+        state: PlantState,
+        friction: FrictionSettings,
+        pushes: Vec<Push>,
+        sim: &SimSettings,
+    ) -> Self {
+        let data = BipedData::new(&model);
+        Self {
+            model,
+            data,
+            state,
+            friction,
+            pushes,
+            baumgarte: sim.baumgarte,
+            arm_height: sim.touchdown_arm_height,
+            armed: false,
+            outputs: PlantOutputs::default(),
+        }
+    }
+
+    /// The true model.
+    pub fn model(&self) -> &BipedModel {
+        &self.model
+    }
+
+    /// Current state.
+    pub fn state(&self) -> &PlantState {
+        &self.state
+    }
+
+    /// Outputs of the last step.
+    pub fn outputs(&self) -> &PlantOutputs {
+        &self.outputs
+    }
+
+    /// Whether touchdown detection is armed (the swing foot has risen).
+    pub fn armed(&self) -> bool {
+        self.armed
+    }
+
+    /// External generalized force at `t`: friction (−T_f) plus pushes.
+    pub fn external_torque(&self, t: f64, theta: &Vec5, thetadot: &Vec5) -> Vec5 {
+        let f = &self.friction;
+        let sgn = |v: f64| (v / f.smoothing).tanh();
+        let mut td = match f.kind {
+            FrictionKind::None => Vec5::zeros(),
+            FrictionKind::Absolute => -thetadot.map(|v| f.coulomb * sgn(v) + f.viscous * v),
+            FrictionKind::Relative => {
+                let r = r_matrix();
+                let qd = r * thetadot;
+                -(r.transpose() * qd.map(|v| f.coulomb * sgn(v) + f.viscous * v))
+            }
+        };
+        for p in &self.pushes {
+            if t >= p.start && t < p.start + p.duration {
+                let j = match p.point {
+                    PushPoint::Hip => self.model.hip_jacobian(theta),
+                    PushPoint::TrunkTop => self.model.point_jacobian(2, self.model.l[2], theta),
+                };
+                td += j.transpose() * Vec2::new(p.force[0], p.force[1]);
+            }
+        }
+        td
+    }
+
+    fn accel(
+        &mut self,
+        phase: Phase,
+        t: f64,
+        theta: &Vec5,
+        thetadot: &Vec5,
+        torque: &Vec5,
+    ) -> Result<Vec5, DynamicsError> {
+        let total = torque + self.external_torque(t, theta, thetadot);
+        match phase {
+            Phase::Ssp => {
+                self.model
+                    .forward_dynamics(&mut self.data, Phase::Ssp, theta, thetadot, &total)
+            }
+            Phase::Dsp => {
+                let [alpha, beta] = self.baumgarte;
+                let tip = self.model.points(theta).tip;
+                let target = self.state.rear_foot - self.state.stance_foot;
+                let j = self.model.tip_jacobian(theta);
+                let bias = -(j * thetadot) * (2.0 * alpha) - (tip - target) * (beta * beta);
+                self.model.forward_dynamics_dsp_biased(
+                    &mut self.data,
+                    theta,
+                    thetadot,
+                    &total,
+                    &bias,
+                )
+            }
+        }
+    }
+
+    fn rk4(
+        &mut self,
+        phase: Phase,
+        t: f64,
+        theta: &Vec5,
+        thetadot: &Vec5,
+        torque: &Vec5,
+        h: f64,
+    ) -> Result<(Vec5, Vec5), DynamicsError> {
+        let a1 = self.accel(phase, t, theta, thetadot, torque)?;
+        let (p2, v2) = (theta + thetadot * (0.5 * h), thetadot + a1 * (0.5 * h));
+        let a2 = self.accel(phase, t + 0.5 * h, &p2, &v2, torque)?;
+        let (p3, v3) = (theta + v2 * (0.5 * h), thetadot + a2 * (0.5 * h));
+        let a3 = self.accel(phase, t + 0.5 * h, &p3, &v3, torque)?;
+        let (p4, v4) = (theta + v3 * h, thetadot + a3 * h);
+        let a4 = self.accel(phase, t + h, &p4, &v4, torque)?;
+        let th = theta + (thetadot + (v2 + v3) * 2.0 + v4) * (h / 6.0);
+        let thd = thetadot + (a1 + (a2 + a3) * 2.0 + a4) * (h / 6.0);
+        if !th.iter().chain(thd.iter()).all(|v| v.is_finite()) {
+            return Err(DynamicsError::NonFinite("plant state"));
+        }
+        Ok((th, thd))
+    }
+
+    /// Advance by `h` under constant actuator torque `tau`. `liftoff_time` is
+    /// the scheduled lift-off of the current step (DSP ends there).
+    ///
+    /// A touchdown ends the step early, at the located impact time, right
+    /// after the leg switch: the torque was computed in the old labels, so the
+    /// caller must choose a new one before integrating on.
+    ///
+    /// # Errors
+    /// [`PlantError`] when the dynamics fail.
+    pub fn step(
+        &mut self,
+        tau: &Vec5,
+        h: f64,
+        liftoff_time: f64,
+    ) -> Result<Vec<PlantEvent>, PlantError> {
+        let mut events = Vec::new();
+        let torque = actuator_to_generalized(tau);
+        let t0 = self.state.t;
+        let wrap = |source| PlantError::Dynamics { t: t0, source };
+        if self.state.phase == Phase::Dsp && t0 >= liftoff_time - 1e-9 {
+            self.state.phase = Phase::Ssp;
+            self.armed = false;
+            events.push(PlantEvent::Liftoff {
+                t: t0,
+                step: self.state.step,
+                early: false,
+            });
+        }
+        let s = self.state;
+        let (th1, thd1) = self
+            .rk4(s.phase, t0, &s.theta, &s.thetadot, &torque, h)
+            .map_err(wrap)?;
+        let mut touched: Option<f64> = None;
+        let (mut th, mut thd) = (th1, thd1);
+        if s.phase == Phase::Ssp {
+            let y1 = self.model.points(&th1).tip[1];
+            let vy1 = (self.model.tip_jacobian(&th1) * thd1)[1];
+            if self.armed && y1 < 0.0 && vy1 < 0.0 {
+                // locate the crossing by bisection on the step length
+                let (mut lo, mut hi) = (0.0, h);
+                let mut best = (th1, thd1, h, y1);
+                for _ in 0..60 {
+                    let mid = 0.5 * (lo + hi);
+                    let (pm, vm) = self
+                        .rk4(Phase::Ssp, t0, &s.theta, &s.thetadot, &torque, mid)
+                        .map_err(wrap)?;
+                    let ym = self.model.points(&pm).tip[1];
+                    if ym > 0.0 {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                        best = (pm, vm, mid, ym);
+                    }
+                    if hi - lo < 1e-10 {
+                        break;
+                    }
+                }
+                let (pc, vc, tc, yc) = best;
+                let ke0 = self.model.kinetic_energy(&pc, &vc);
+                let imp = self.model.impact(&mut self.data, &pc, &vc).map_err(wrap)?;
+                let ke1 = self.model.kinetic_energy(&pc, &imp.thetadot_plus);
+                let sw = switch_legs(
+                    &self.model,
+                    &pc,
+                    &imp.thetadot_plus,
+                    &self.state.stance_foot,
+                );
+                let foot_x = sw.stance_foot_world[0];
+                events.push(PlantEvent::Touchdown {
+                    t: t0 + tc,
+                    step: self.state.step,
+                    foot_x,
+                    impulse: imp.impulse,
+                    kinetic_energy: (ke0, ke1),
+                    residual_height: yc,
+                });
+                self.state.rear_foot = self.state.stance_foot;
+                // the landed foot is on the ground: its world y is 0 by definition
+                self.state.stance_foot = Vec2::new(foot_x, 0.0);
+                self.state.phase = Phase::Dsp;
+                self.state.step += 1;
+                self.armed = false;
+                th = sw.theta;
+                thd = sw.thetadot;
+                touched = Some(t0 + tc);
+            } else if y1 > self.arm_height {
+                self.armed = true;
+            }
+        }
+        let torque = if touched.is_some() {
+            biped_model::switch_vector(&torque)
+        } else {
+            torque
+        };
+        self.state.t = touched.unwrap_or(t0 + h);
+        self.state.theta = th;
+        self.state.thetadot = thd;
+        // outputs at the new state
+        let t1 = self.state.t;
+        let phase = self.state.phase;
+        let acc = self
+            .accel(phase, t1, &th, &thd, &torque)
+            .map_err(|source| PlantError::Dynamics { t: t1, source })?;
+        let lambda = if phase == Phase::Dsp {
+            self.data.lambda
+        } else {
+            Vec2::zeros()
+        };
+        let total_force = self.model.ssp_ground_reaction(&th, &thd, &acc);
+        let external = self.external_torque(t1, &th, &thd);
+        self.outputs = PlantOutputs {
+            thetaddot: acc,
+            lambda,
+            stance_force: total_force - lambda,
+            external,
+            applied: torque,
+        };
+        if touched.is_none() && phase == Phase::Dsp && lambda[1] <= 0.0 {
+            self.state.phase = Phase::Ssp;
+            self.armed = false;
+            events.push(PlantEvent::Liftoff {
+                t: t1,
+                step: self.state.step,
+                early: true,
+            });
+        }
+        Ok(events)
+    }
+}

@@ -1,0 +1,375 @@
+//! Scenario files (RON): everything a run uses, explicit, validated before
+//! anything runs. Unknown keys are rejected (`deny_unknown_fields`).
+
+use biped_model::{relative_angles, BipedModel, ModelParams};
+use ndo::ObserverSettings;
+use nmpc_core::NmpcSettings;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+use traj_gen::{GaitParams, InitialState};
+
+/// A scenario could not be loaded or is inconsistent.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum ScenarioError {
+    /// The file does not parse (syntax, unknown or missing key, wrong type).
+    #[error("{origin}: {message}")]
+    Parse {
+        /// File name (or other origin).
+        origin: String,
+        /// Parser message with line and column.
+        message: String,
+    },
+    /// A field has an invalid or inconsistent value.
+    #[error("{origin}: `{field}`: {reason}")]
+    Invalid {
+        /// File name.
+        origin: String,
+        /// Dotted field path.
+        field: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// Parameter mismatch of the plant relative to the nominal model ("internal
+/// disturbance", spec Section 13): factors on the nominal values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Mismatch {
+    /// Factor on the trunk mass (1 = nominal).
+    pub trunk_mass: f64,
+    /// Factor on the shank and thigh masses.
+    pub leg_mass: f64,
+    /// Factor on every link inertia.
+    pub inertia: f64,
+}
+
+impl Mismatch {
+    /// No mismatch.
+    pub fn none() -> Self {
+        Self {
+            trunk_mass: 1.0,
+            leg_mass: 1.0,
+            inertia: 1.0,
+        }
+    }
+}
+
+/// Which rates the friction of seed eq. (21) acts on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FrictionKind {
+    /// No friction.
+    None,
+    /// On each absolute rate θ̇_i (the seed's form).
+    Absolute,
+    /// On each relative joint rate q̇_j, mapped to generalized forces by Rᵀ.
+    Relative,
+}
+
+/// Joint friction `T_f,i = coulomb · s(θ̇_i) + viscous · θ̇_i`, entering the
+/// plant as `−T_f`. Inside the integrator the sign is smoothed,
+/// `s(v) = tanh(v / smoothing)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrictionSettings {
+    /// Where it acts.
+    pub kind: FrictionKind,
+    /// Coulomb level [N m] (seed: 5).
+    pub coulomb: f64,
+    /// Viscous coefficient [N m s/rad] (seed: 0.6).
+    pub viscous: f64,
+    /// Smoothing rate ε of the sign [rad/s] (0.01).
+    pub smoothing: f64,
+}
+
+/// Where a push acts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PushPoint {
+    /// At the hip.
+    Hip,
+    /// At the top of the trunk.
+    TrunkTop,
+}
+
+/// An external force over a time window (world frame).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Push {
+    /// Point of application.
+    pub point: PushPoint,
+    /// Force (x, y) [N].
+    pub force: [f64; 2],
+    /// Start [s].
+    pub start: f64,
+    /// Duration [s].
+    pub duration: f64,
+}
+
+/// The simulated robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSettings {
+    /// Parameter mismatch relative to the nominal model.
+    pub mismatch: Mismatch,
+    /// Joint friction.
+    pub friction: FrictionSettings,
+    /// External pushes.
+    pub pushes: Vec<Push>,
+    /// Ground friction coefficient μ for the contact checks.
+    pub ground_friction: f64,
+}
+
+/// The disturbance observer of the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObserverConfig {
+    /// Feed the estimate back (`τ = τ_NMPC − R⁻ᵀ T̂_d`). When false the
+    /// observer still runs and is logged, but nothing is fed back.
+    pub enabled: bool,
+    /// Observer settings.
+    pub settings: ObserverSettings,
+}
+
+/// Fall detection.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FallSettings {
+    /// Hip height below which the robot has fallen [m].
+    pub min_hip_height: f64,
+    /// Largest |θ₃| (trunk from upright) [rad].
+    pub max_trunk_angle: f64,
+    /// Depth of the swing foot below the ground that counts as a fall [m].
+    pub max_foot_penetration: f64,
+}
+
+/// Time stepping of the closed loop.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimSettings {
+    /// Plant integration step and sensor/observer period [s].
+    pub dt: f64,
+    /// Control period [s] (a whole multiple of `dt`; zero-order hold).
+    pub control_period: f64,
+    /// Extra time after the scheduled end of the gait before the run stops [s].
+    pub max_overrun: f64,
+    /// Baumgarte constants (α [1/s], β [1/s]) of the DSP constraint:
+    /// `J θ̈ + J̇θ̇ = −2α J θ̇ − β² (tip − foot)`.
+    pub baumgarte: [f64; 2],
+    /// Swing-tip height [m] above which touchdown detection is armed (no
+    /// touchdown is detected while the foot has not yet risen this high).
+    pub touchdown_arm_height: f64,
+    /// Fall detection.
+    pub fall: FallSettings,
+}
+
+/// A complete scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name.
+    pub name: String,
+    /// What the scenario shows.
+    pub description: String,
+    /// Seed of any randomness (the closed loop is deterministic; recorded in run.json).
+    pub seed: u64,
+    /// Nominal model (the controller's and the observer's).
+    pub model: ModelParams,
+    /// The simulated robot.
+    pub plant: PlantSettings,
+    /// Initial state.
+    pub initial_state: InitialState,
+    /// Reference gait.
+    pub gait: GaitParams,
+    /// NMPC.
+    pub controller: NmpcSettings,
+    /// Disturbance observer.
+    pub observer: ObserverConfig,
+    /// Time stepping.
+    pub simulation: SimSettings,
+}
+
+fn pos(origin: &str, field: &str, v: f64) -> Result<(), ScenarioError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(
+            origin,
+            field,
+            format!("must be a finite number > 0, got {v}"),
+        ))
+    }
+}
+
+fn invalid(origin: &str, field: &str, reason: impl Into<String>) -> ScenarioError {
+    ScenarioError::Invalid {
+        origin: origin.to_string(),
+        field: field.to_string(),
+        reason: reason.into(),
+    }
+}
+
+impl Scenario {
+    /// Parse and validate a scenario from RON text. `origin` names the source
+    /// (the file name) in every error.
+    ///
+    /// # Errors
+    /// [`ScenarioError`] naming the file, the field and the reason.
+    pub fn from_ron(text: &str, origin: &str) -> Result<Self, ScenarioError> {
+        let sc: Scenario = ron::from_str(text).map_err(|e| ScenarioError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string(),
+        })?;
+        sc.validate(origin)?;
+        Ok(sc)
+    }
+
+    /// Serialize to pretty RON (the resolved scenario, as run).
+    pub fn to_ron(&self) -> String {
+        ron::ser::to_string_pretty(self, ron::ser::PrettyConfig::default().struct_names(true))
+            .unwrap_or_else(|e| format!("// serialization failed: {e}"))
+    }
+
+    /// The plant's (true) parameters.
+    pub fn plant_params(&self) -> ModelParams {
+        let m = self.plant.mismatch;
+        self.model.scaled(m.trunk_mass, m.leg_mass, m.inertia)
+    }
+
+    /// Check every value and their consistency.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Invalid`] naming the field.
+    pub fn validate(&self, origin: &str) -> Result<(), ScenarioError> {
+        let model =
+            BipedModel::new(self.model).map_err(|e| invalid(origin, "model", e.to_string()))?;
+        let mm = self.plant.mismatch;
+        pos(origin, "plant.mismatch.trunk_mass", mm.trunk_mass)?;
+        pos(origin, "plant.mismatch.leg_mass", mm.leg_mass)?;
+        pos(origin, "plant.mismatch.inertia", mm.inertia)?;
+        BipedModel::new(self.plant_params())
+            .map_err(|e| invalid(origin, "plant.mismatch", e.to_string()))?;
+        let f = self.plant.friction;
+        for (name, v) in [("coulomb", f.coulomb), ("viscous", f.viscous)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(invalid(
+                    origin,
+                    &format!("plant.friction.{name}"),
+                    "must be >= 0",
+                ));
+            }
+        }
+        pos(origin, "plant.friction.smoothing", f.smoothing)?;
+        pos(origin, "plant.ground_friction", self.plant.ground_friction)?;
+        for (i, p) in self.plant.pushes.iter().enumerate() {
+            if !p.force.iter().all(|v| v.is_finite()) || !p.start.is_finite() || p.start < 0.0 {
+                return Err(invalid(
+                    origin,
+                    &format!("plant.pushes[{i}]"),
+                    "force and start must be finite, start >= 0",
+                ));
+            }
+            pos(origin, &format!("plant.pushes[{i}].duration"), p.duration)?;
+        }
+        self.controller
+            .validate()
+            .map_err(|e| invalid(origin, "controller", e.to_string()))?;
+        self.observer
+            .settings
+            .validate()
+            .map_err(|e| invalid(origin, "observer.settings", e.to_string()))?;
+        let s = &self.simulation;
+        pos(origin, "simulation.dt", s.dt)?;
+        pos(origin, "simulation.control_period", s.control_period)?;
+        let ratio = s.control_period / s.dt;
+        if (ratio - ratio.round()).abs() > 1e-9 || ratio.round() < 1.0 {
+            return Err(invalid(
+                origin,
+                "simulation.control_period",
+                format!(
+                    "must be a whole multiple of simulation.dt ({} / {} = {ratio})",
+                    s.control_period, s.dt
+                ),
+            ));
+        }
+        if s.dt > 0.005 {
+            return Err(invalid(
+                origin,
+                "simulation.dt",
+                "must be at most 5 ms for the plant integrator",
+            ));
+        }
+        if !(s.max_overrun.is_finite() && s.max_overrun >= 0.0) {
+            return Err(invalid(origin, "simulation.max_overrun", "must be >= 0"));
+        }
+        if !s.baumgarte.iter().all(|v| v.is_finite() && *v >= 0.0) {
+            return Err(invalid(
+                origin,
+                "simulation.baumgarte",
+                "must be finite and >= 0",
+            ));
+        }
+        if !(s.touchdown_arm_height.is_finite() && s.touchdown_arm_height >= 0.0) {
+            return Err(invalid(
+                origin,
+                "simulation.touchdown_arm_height",
+                "must be >= 0",
+            ));
+        }
+        if s.touchdown_arm_height >= self.gait.clearance {
+            return Err(invalid(
+                origin,
+                "simulation.touchdown_arm_height",
+                format!(
+                    "{} m must be below the gait clearance {} m",
+                    s.touchdown_arm_height, self.gait.clearance
+                ),
+            ));
+        }
+        pos(
+            origin,
+            "simulation.fall.min_hip_height",
+            s.fall.min_hip_height,
+        )?;
+        pos(
+            origin,
+            "simulation.fall.max_trunk_angle",
+            s.fall.max_trunk_angle,
+        )?;
+        pos(
+            origin,
+            "simulation.fall.max_foot_penetration",
+            s.fall.max_foot_penetration,
+        )?;
+        // the gait and the initial state against the legs
+        self.gait
+            .validate(&model)
+            .map_err(|e| invalid(origin, "gait", e.to_string()))?;
+        let th = self.initial_state.theta();
+        let thd = self.initial_state.thetadot();
+        if !th.iter().chain(thd.iter()).all(|v| v.is_finite()) {
+            return Err(invalid(
+                origin,
+                "initial_state",
+                "all values must be finite",
+            ));
+        }
+        let q = relative_angles(&th);
+        let l = &self.controller.limits;
+        for k in 0..5 {
+            if q[k] < l.q_min[k] - 1e-9 || q[k] > l.q_max[k] + 1e-9 {
+                return Err(invalid(
+                    origin,
+                    "initial_state.theta_deg",
+                    format!(
+                        "relative angle q{k} = {:.4} rad violates controller.limits [{}, {}]",
+                        q[k], l.q_min[k], l.q_max[k]
+                    ),
+                ));
+            }
+        }
+        traj_gen::Reference::new(&model, &self.gait, &self.initial_state)
+            .map_err(|e| invalid(origin, "gait/initial_state", e.to_string()))?;
+        Ok(())
+    }
+}
