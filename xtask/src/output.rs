@@ -114,7 +114,7 @@ pub fn write_log(path: &Path, r: &RunResult) -> std::io::Result<()> {
         ] {
             c.extend(a.iter().map(|v| csv_f(*v)));
         }
-        c.extend([row.hip[0], row.hip[1], row.tip[0], row.tip[1], row.solve_ms].map(csv_f));
+        c.extend([row.hip[0], row.hip[1], row.tip[0], row.tip[1], row.stance_foot_x, row.solve_ms].map(csv_f));
         c.push(row.status.to_string());
         c.push(row.iterations.to_string());
         c.push(row.warm.to_string());

@@ -100,6 +100,8 @@ pub struct LogRow {
     pub hip: [f64; 2],
     /// Swing tip, world [m].
     pub tip: [f64; 2],
+    /// Stance foot, world x [m] (joint points follow from θ and this).
+    pub stance_foot_x: f64,
     /// Solve time [ms].
     pub solve_ms: f64,
     /// Solve status.
@@ -626,6 +628,7 @@ impl Simulation {
             td_hat: arr5(&self.td_hat),
             hip: [s.stance_foot[0] + p.hip[0], p.hip[1]],
             tip: [s.stance_foot[0] + p.tip[0], p.tip[1]],
+            stance_foot_x: s.stance_foot[0],
             solve_ms: self.last_solve_ms,
             status: self.last_status,
             iterations: self.last_iters,
