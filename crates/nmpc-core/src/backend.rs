@@ -212,6 +212,8 @@ pub enum BackendSettings {
     Sqp(crate::sqp::SqpSettings),
     /// NLopt SLSQP (single shooting), standing in for fmincon.
     Slsqp(crate::slsqp::SlsqpSettings),
+    /// The same SQP with a Riccati interior-point QP solver (structure-exploiting).
+    Riccati(crate::sqp::SqpSettings),
 }
 
 impl BackendSettings {
@@ -220,6 +222,7 @@ impl BackendSettings {
         match self {
             BackendSettings::Sqp(_) => "sqp",
             BackendSettings::Slsqp(_) => "slsqp",
+            BackendSettings::Riccati(_) => "riccati",
         }
     }
 
@@ -231,6 +234,7 @@ impl BackendSettings {
         match self {
             BackendSettings::Sqp(s) => s.validate(),
             BackendSettings::Slsqp(s) => s.validate(),
+            BackendSettings::Riccati(s) => s.validate(),
         }
     }
 
@@ -242,6 +246,7 @@ impl BackendSettings {
         match self {
             BackendSettings::Sqp(s) => Ok(Box::new(crate::sqp::SqpBackend::new(s.clone()))),
             BackendSettings::Slsqp(s) => crate::slsqp::build(s.clone()),
+            BackendSettings::Riccati(s) => Ok(Box::new(crate::riccati::RiccatiBackend::new(s.clone()))),
         }
     }
 }

@@ -34,6 +34,7 @@ pub mod backend;
 pub mod controller;
 pub mod ocp;
 pub mod prediction;
+pub mod riccati;
 pub mod settings;
 pub mod slsqp;
 pub mod sqp;
@@ -49,6 +50,7 @@ pub use settings::{
     TorqueReference, WeightMatrix, Weights,
 };
 pub use slsqp::SlsqpSettings;
+pub use riccati::RiccatiBackend;
 pub use sqp::{SqpBackend, SqpMode, SqpSettings};
 
 pub use biped_model::{Mat5, Vec5};

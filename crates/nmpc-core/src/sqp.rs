@@ -348,34 +348,189 @@ impl MsQp {
     }
 }
 
-/// The `sqp` backend.
-pub struct SqpBackend {
-    settings: SqpSettings,
+
+/// A QP subproblem solver of the SQP: given the stage linearizations, the
+/// defects and the iterate, return the step `(Δτ, Δx)` and the multipliers of
+/// every QP row in the layout `[dynamics 10Np | q upper 5Np | q lower 5Np |
+/// τ upper 5Nc | τ lower 5Nc]` (clarabel's sign convention: `∇f + Aᵀy = 0`,
+/// inequality multipliers ≥ 0).
+pub trait QpSubsolver {
+    /// Short name of the backend that uses this subsolver.
+    fn backend_name(&self) -> &'static str;
+    /// Prepare for a problem of this size and these weights.
+    fn ensure(&mut self, ocp: &Ocp, settings: &SqpSettings);
+    /// Solve one QP.
+    fn solve_qp(
+        &mut self,
+        ocp: &Ocp,
+        lin: &[StageLinearization],
+        gaps: &[Vec10],
+        u: &[Vec5],
+        x: &[Vec10],
+        settings: &SqpSettings,
+        step: &mut QpStep,
+    ) -> QpOutcome;
+    /// Interior-point iterations of the last solve.
+    fn last_iterations(&self) -> usize;
+    /// Drop carried state.
+    fn reset(&mut self);
+}
+
+/// Step and multipliers of one QP.
+#[derive(Debug, Clone, Default)]
+pub struct QpStep {
+    /// Δτ_i.
+    pub du: Vec<Vec5>,
+    /// Δx_n, nodes 1..Np.
+    pub dx: Vec<Vec10>,
+    /// Multipliers of every row.
+    pub y: Vec<f64>,
+}
+
+/// Outcome of a QP solve.
+#[derive(Debug, Clone, PartialEq)]
+pub enum QpOutcome {
+    /// Solved to tolerance.
+    Solved,
+    /// Stopped early with a finite step of reduced accuracy.
+    Inexact,
+    /// The QP is infeasible.
+    Infeasible,
+    /// Numerical failure.
+    Failed(String),
+}
+
+/// The clarabel QP subsolver (sparse multiple-shooting form).
+#[derive(Default)]
+pub struct ClarabelQp {
     qp: Option<MsQp>,
+    iters: usize,
+}
+
+impl QpSubsolver for ClarabelQp {
+    fn backend_name(&self) -> &'static str {
+        "sqp"
+    }
+
+    fn ensure(&mut self, ocp: &Ocp, settings: &SqpSettings) {
+        let rebuild = match &self.qp {
+            Some(q) => q.np != ocp.np() || q.nc != ocp.nc(),
+            None => true,
+        };
+        if rebuild {
+            self.qp = Some(MsQp::new(ocp, settings.regularization));
+        } else if let Some(qp) = &mut self.qp {
+            // weights may change between instances: refresh P in place
+            let old = qp.p.nzval.clone();
+            qp.fill_p(ocp, settings.regularization);
+            if old != qp.p.nzval {
+                if let Some(sv) = &mut qp.solver {
+                    if sv.update_P(&qp.p).is_err() {
+                        qp.solver = None;
+                    }
+                }
+            }
+        }
+    }
+
+    fn solve_qp(
+        &mut self,
+        ocp: &Ocp,
+        lin: &[StageLinearization],
+        gaps: &[Vec10],
+        u: &[Vec5],
+        x: &[Vec10],
+        s: &SqpSettings,
+        step: &mut QpStep,
+    ) -> QpOutcome {
+        let qp = self.qp.as_mut().expect("ensure() before solve_qp()");
+        qp.fill_vectors(ocp, u, x, gaps);
+        qp.fill_a(ocp, lin);
+        let (status, it) = match qp.solve(s) {
+            Ok(v) => v,
+            Err(e) => return QpOutcome::Failed(e),
+        };
+        self.iters = it as usize;
+        let outcome = match status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => QpOutcome::Solved,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                return QpOutcome::Infeasible
+            }
+            SolverStatus::MaxIterations | SolverStatus::MaxTime | SolverStatus::InsufficientProgress => {
+                QpOutcome::Inexact
+            }
+            other => return QpOutcome::Failed(format!("clarabel status {other:?}")),
+        };
+        let sol = &qp.solver.as_ref().expect("solver").solution;
+        if !sol.x.iter().all(|v| v.is_finite()) || !sol.z.iter().all(|v| v.is_finite()) {
+            return QpOutcome::Failed("non-finite QP solution".into());
+        }
+        let nc = ocp.nc();
+        step.du.resize(nc, Vec5::zeros());
+        step.dx.resize(ocp.np(), Vec10::zeros());
+        for i in 0..nc {
+            step.du[i] = Vec5::from_fn(|c, _| sol.x[5 * i + c]);
+        }
+        for j in 0..ocp.np() {
+            step.dx[j] = Vec10::from_fn(|c, _| sol.x[5 * nc + 10 * j + c]);
+        }
+        step.y.clear();
+        step.y.extend_from_slice(&sol.z);
+        outcome
+    }
+
+    fn last_iterations(&self) -> usize {
+        self.iters
+    }
+
+    fn reset(&mut self) {
+        if let Some(q) = &mut self.qp {
+            q.solver = None;
+        }
+    }
+}
+
+/// The SQP outer loop (linearization, convergence test, line search, RTI),
+/// generic over the QP subsolver.
+pub struct SqpCore<Q: QpSubsolver> {
+    settings: SqpSettings,
+    qp: Q,
     ws: Option<PredictionWorkspace>,
     lin: Vec<StageLinearization>,
     gaps: Vec<Vec10>,
     trial_u: Vec<Vec5>,
     trial_x: Vec<Vec10>,
     trial_gaps: Vec<Vec10>,
+    step: QpStep,
     /// multipliers of all QP rows (dynamics, q bounds, τ bounds)
     y: Vec<f64>,
     y_valid: bool,
     merit_mu: f64,
 }
 
+/// The `sqp` backend: the SQP with clarabel QPs.
+pub type SqpBackend = SqpCore<ClarabelQp>;
+
 impl SqpBackend {
     /// A backend with these settings (validated by the caller's settings).
     pub fn new(settings: SqpSettings) -> Self {
+        SqpCore::with_subsolver(settings, ClarabelQp::default())
+    }
+}
+
+impl<Q: QpSubsolver> SqpCore<Q> {
+    /// An SQP with an explicit QP subsolver.
+    pub fn with_subsolver(settings: SqpSettings, qp: Q) -> Self {
         Self {
             settings,
-            qp: None,
+            qp,
             ws: None,
             lin: Vec::new(),
             gaps: Vec::new(),
             trial_u: Vec::new(),
             trial_x: Vec::new(),
             trial_gaps: Vec::new(),
+            step: QpStep::default(),
             y: Vec::new(),
             y_valid: false,
             merit_mu: 0.0,
@@ -389,12 +544,7 @@ impl SqpBackend {
 
     fn ensure_workspace(&mut self, ocp: &Ocp) {
         let (np, nc) = (ocp.np(), ocp.nc());
-        let rebuild = match &self.qp {
-            Some(q) => q.np != np || q.nc != nc,
-            None => true,
-        };
-        if rebuild {
-            self.qp = Some(MsQp::new(ocp, self.settings.regularization));
+        if self.lin.len() != np || self.trial_u.len() != nc {
             self.lin = vec![StageLinearization::default(); np];
             self.gaps = vec![Vec10::zeros(); np];
             self.trial_u = vec![Vec5::zeros(); nc];
@@ -402,18 +552,8 @@ impl SqpBackend {
             self.trial_gaps = vec![Vec10::zeros(); np];
             self.y = vec![0.0; MsQp::m(np, nc)];
             self.y_valid = false;
-        } else if let Some(qp) = &mut self.qp {
-            // weights may change between instances: refresh P in place
-            let old = qp.p.nzval.clone();
-            qp.fill_p(ocp, self.settings.regularization);
-            if old != qp.p.nzval {
-                if let Some(s) = &mut qp.solver {
-                    if s.update_P(&qp.p).is_err() {
-                        qp.solver = None;
-                    }
-                }
-            }
         }
+        self.qp.ensure(ocp, &self.settings);
         if self.ws.is_none() {
             self.ws = Some(PredictionWorkspace::new(&ocp.model));
         }
@@ -520,17 +660,30 @@ pub(crate) fn cold_start(ocp: &Ocp, ws: &mut PredictionWorkspace, it: &mut Itera
     it.valid = true;
 }
 
-impl OptimizerBackend for SqpBackend {
+
+/// `∇f(z)ᵀ Δz` of the objective.
+fn grad_dot_step(ocp: &Ocp, u: &[Vec5], x: &[Vec10], du: &[Vec5], dx: &[Vec10]) -> f64 {
+    let mut g = 0.0;
+    for i in 0..u.len() {
+        g += ((ocp.w1 * (u[i] - ocp.tau_ref[i])) * 2.0).dot(&du[i]);
+    }
+    for j in 0..x.len() {
+        let (th, _) = split(&x[j]);
+        let (dth, _) = split(&dx[j]);
+        g += ((ocp.w2 * (th - ocp.stages[j].theta_ref)) * 2.0).dot(&dth);
+    }
+    g
+}
+
+impl<Q: QpSubsolver> OptimizerBackend for SqpCore<Q> {
     fn name(&self) -> &'static str {
-        "sqp"
+        self.qp.backend_name()
     }
 
     fn reset(&mut self) {
         self.y_valid = false;
         self.merit_mu = 0.0;
-        if let Some(q) = &mut self.qp {
-            q.solver = None;
-        }
+        self.qp.reset();
     }
 
     fn solve(&mut self, ocp: &Ocp, it: &mut Iterate) -> Result<SolveReport, SolveError> {
@@ -606,54 +759,43 @@ impl OptimizerBackend for SqpBackend {
             }
             // ---- QP
             let tq = Instant::now();
-            let qp = self.qp.as_mut().expect("qp");
-            qp.fill_vectors(ocp, &it.u, &it.x, &self.gaps);
-            qp.fill_a(ocp, &self.lin);
-            let solved = qp.solve(&s);
+            let outcome =
+                self.qp.solve_qp(ocp, &self.lin, &self.gaps, &it.u, &it.x, &s, &mut self.step);
             times.qp += tq.elapsed().as_secs_f64();
-            let (qstatus, qit) = match solved {
-                Ok(v) => v,
-                Err(_) => {
-                    status = Some(SolveStatus::NumericalFailure);
-                    break;
-                }
-            };
-            qp_iters += qit as usize;
+            qp_iters += self.qp.last_iterations();
             iterations = iter + 1;
-            match qstatus {
-                SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-                SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+            match outcome {
+                QpOutcome::Solved | QpOutcome::Inexact => {}
+                QpOutcome::Infeasible => {
                     status = Some(SolveStatus::Infeasible);
                     break;
                 }
-                SolverStatus::MaxIterations
-                | SolverStatus::MaxTime
-                | SolverStatus::InsufficientProgress => {
-                    // accept a finite step of reduced accuracy only if it is finite
-                }
-                _ => {
+                QpOutcome::Failed(_) => {
                     status = Some(SolveStatus::NumericalFailure);
                     break;
                 }
             }
-            let sol = &qp.solver.as_ref().expect("solver").solution;
-            if !sol.x.iter().all(|v| v.is_finite()) || !sol.z.iter().all(|v| v.is_finite()) {
+            let step = &self.step;
+            if !step.du.iter().all(|v| v.iter().all(|a| a.is_finite()))
+                || !all_finite(&step.dx)
+                || !step.y.iter().all(|v| v.is_finite())
+            {
                 status = Some(SolveStatus::NumericalFailure);
                 break;
             }
             // ---- line search on the L1 merit
             let tls = Instant::now();
-            let du = |i: usize| Vec5::from_fn(|c, _| sol.x[5 * i + c]);
-            let dx = |j: usize| Vec10::from_fn(|c, _| sol.x[5 * nc + 10 * j + c]);
+            let du = |i: usize| step.du[i];
+            let dx = |j: usize| step.dx[j];
             let mut alpha = 1.0;
             if s.mode == SqpMode::Converged {
-                let ymax = sol.z.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let ymax = step.y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
                 self.merit_mu = self.merit_mu.max(1.1 * ymax + 1e-3);
                 let mu = self.merit_mu;
                 let f0 = ocp.cost(&it.u, &it.x);
                 let inf0 = infeasibility_l1(ocp, &it.u, &it.x, &self.gaps);
                 let phi0 = f0 + mu * inf0;
-                let grad_dz: f64 = qp.q.iter().zip(&sol.x).map(|(a, b)| a * b).sum();
+                let grad_dz = grad_dot_step(ocp, &it.u, &it.x, &step.du, &step.dx);
                 let dphi = grad_dz - mu * inf0;
                 loop {
                     for i in 0..nc {
@@ -697,7 +839,7 @@ impl OptimizerBackend for SqpBackend {
                 it.x[j] += dx(j) * alpha;
             }
             linearized_at_current = false;
-            for (yv, zv) in self.y.iter_mut().zip(&sol.z) {
+            for (yv, zv) in self.y.iter_mut().zip(&step.y) {
                 *yv = if self.y_valid {
                     (1.0 - alpha) * *yv + alpha * zv
                 } else {
