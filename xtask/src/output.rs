@@ -114,7 +114,7 @@ pub fn write_log(path: &Path, r: &RunResult) -> std::io::Result<()> {
         ] {
             c.extend(a.iter().map(|v| csv_f(*v)));
         }
-        c.extend([row.hip[0], row.hip[1], row.tip[0], row.tip[1], row.stance_foot_x, row.solve_ms].map(csv_f));
+        c.extend([row.hip[0], row.hip[1], row.tip[0], row.tip[1], row.stance_foot_x, row.solve_ms, row.prep_ms].map(csv_f));
         c.push(row.status.to_string());
         c.push(row.iterations.to_string());
         c.push(row.warm.to_string());
@@ -210,6 +210,12 @@ pub fn print_summary(s: &Summary) {
         "  solve [ms]        p50 {:.2}  p95 {:.2}  max {:.2}   failures {}  fallbacks {}  mean iterations {:.2}",
         s.solve_time_ms.p50, s.solve_time_ms.p95, s.solve_time_ms.max, s.solver_failures, s.fallbacks, s.mean_iterations
     );
+    if s.preparation_time_ms.max > 0.0 {
+        println!(
+            "  RTI split [ms]    preparation p50 {:.3} p95 {:.3}   feedback p50 {:.3} p95 {:.3}",
+            s.preparation_time_ms.p50, s.preparation_time_ms.p95, s.solve_time_ms.p50, s.solve_time_ms.p95
+        );
+    }
     if let Some(e) = s.disturbance_estimate_rms_error_nm {
         println!("  NDO estimate RMS error (SSP) {e:.3} N m");
     }

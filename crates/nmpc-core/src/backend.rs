@@ -85,6 +85,12 @@ pub struct PhaseTimes {
     pub line_search: f64,
     /// The whole `solve` call.
     pub total: f64,
+    /// Real-time iteration: time of the preparation phase done before the
+    /// state was known (`prepare`), not included in `total` (0 if none).
+    pub preparation: f64,
+    /// Real-time iteration: time from the measured state to the torque
+    /// (the `solve` call after `prepare`; equals `total`).
+    pub feedback: f64,
 }
 
 /// A named constraint violation.
@@ -201,6 +207,26 @@ pub trait OptimizerBackend {
     /// [`SolveError`] for malformed input; everything else is a status.
     fn solve(&mut self, ocp: &Ocp, iterate: &mut Iterate) -> Result<SolveReport, SolveError>;
 
+    /// Real-time-iteration preparation for the *predicted* initial state in
+    /// `ocp.x0`: linearize (and factor) before the measurement arrives, so the
+    /// next [`OptimizerBackend::solve`] on the same problem with the measured
+    /// `x0` only runs the feedback phase. Returns whether anything was
+    /// prepared (backends or modes without a split return `false`).
+    ///
+    /// # Errors
+    /// As [`OptimizerBackend::solve`].
+    fn prepare(&mut self, _ocp: &Ocp, _iterate: &mut Iterate) -> Result<bool, SolveError> {
+        Ok(false)
+    }
+
+    /// Whether [`OptimizerBackend::prepare`] does anything (real-time iteration).
+    fn supports_preparation(&self) -> bool {
+        false
+    }
+
+    /// Forget a preparation that will not be used.
+    fn discard_preparation(&mut self) {}
+
     /// Drop any internal state carried between solves (e.g. after a failure).
     fn reset(&mut self) {}
 }
@@ -246,7 +272,9 @@ impl BackendSettings {
         match self {
             BackendSettings::Sqp(s) => Ok(Box::new(crate::sqp::SqpBackend::new(s.clone()))),
             BackendSettings::Slsqp(s) => crate::slsqp::build(s.clone()),
-            BackendSettings::Riccati(s) => Ok(Box::new(crate::riccati::RiccatiBackend::new(s.clone()))),
+            BackendSettings::Riccati(s) => {
+                Ok(Box::new(crate::riccati::RiccatiBackend::new(s.clone())))
+            }
         }
     }
 }

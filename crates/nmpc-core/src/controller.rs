@@ -73,6 +73,8 @@ pub struct NmpcController {
     new_input_epochs: Vec<usize>,
     new_node_epochs: Vec<usize>,
     last_plan: Option<(usize, Vec<Vec5>, Vec<usize>)>,
+    /// A real-time-iteration preparation made for (t, step, phase).
+    pending: Option<(f64, usize, Phase, f64)>,
 }
 
 impl NmpcController {
@@ -103,6 +105,7 @@ impl NmpcController {
             new_input_epochs: Vec::new(),
             new_node_epochs: Vec::new(),
             last_plan: None,
+            pending: None,
         }
     }
 
@@ -211,17 +214,9 @@ impl NmpcController {
         }
     }
 
-    /// One control tick: build the OCP, warm-start, solve, and return a safe torque.
-    pub fn control(
-        &mut self,
-        t: f64,
-        step: usize,
-        phase: Phase,
-        x0: &Vec10,
-        reference: &dyn HorizonReference,
-    ) -> ControlOutput {
-        self.build_ocp(t, step, phase, x0, reference);
-        // warm start: shift the previous solution, keep what has the right labels
+    /// Shift the previous solution for the OCP just built, keeping what has
+    /// the right labels; returns whether the iterate is warm.
+    fn warm_start(&mut self) -> bool {
         let mut warm = false;
         if self.iterate.fits(&self.ocp) {
             self.iterate.shift();
@@ -260,6 +255,82 @@ impl NmpcController {
         }
         self.input_epochs.clone_from(&self.new_input_epochs);
         self.node_epochs.clone_from(&self.new_node_epochs);
+        warm
+    }
+
+    /// Real-time-iteration preparation for the tick at `t_next`, from the
+    /// predicted state `x_pred` (e.g. [`NmpcController::predicted_state`]):
+    /// builds that tick's OCP, warm-starts, and lets the backend linearize
+    /// and factor before the measurement. The next [`NmpcController::control`]
+    /// at the same `(t, step, phase)` then only runs the feedback phase.
+    /// Returns the preparation time [s] (0 when the backend has no split).
+    pub fn prepare(
+        &mut self,
+        t_next: f64,
+        step: usize,
+        phase: Phase,
+        x_pred: &Vec10,
+        reference: &dyn HorizonReference,
+    ) -> f64 {
+        self.pending = None;
+        if !self.backend.supports_preparation() || !x_pred.iter().all(|v| v.is_finite()) {
+            return 0.0;
+        }
+        let t0 = std::time::Instant::now();
+        self.build_ocp(t_next, step, phase, x_pred, reference);
+        let warm = self.warm_start();
+        match self.backend.prepare(&self.ocp, &mut self.iterate) {
+            Ok(true) => {
+                let dt = t0.elapsed().as_secs_f64();
+                self.pending = Some((t_next, step, phase, if warm { 1.0 } else { 0.0 }));
+                dt
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// The predicted state `dt_ahead` seconds from the last tick (the plan's
+    /// nearest node), for [`NmpcController::prepare`].
+    pub fn predicted_state(&self, dt_ahead: f64) -> Option<Vec10> {
+        let k = ((dt_ahead / self.ocp.dt).round() as usize).max(1);
+        self.iterate
+            .x
+            .get(k - 1)
+            .copied()
+            .filter(|_| self.iterate.valid)
+    }
+
+    /// One control tick: build the OCP, warm-start, solve, and return a safe torque.
+    pub fn control(
+        &mut self,
+        t: f64,
+        step: usize,
+        phase: Phase,
+        x0: &Vec10,
+        reference: &dyn HorizonReference,
+    ) -> ControlOutput {
+        let prepared = match self.pending.take() {
+            Some((tp, sp, pp, w)) if (tp - t).abs() < 1e-9 && sp == step && pp == phase => {
+                Some(w > 0.5)
+            }
+            Some(_) => {
+                // the tick is not the one prepared for (a touchdown or lift-off came first)
+                self.backend.discard_preparation();
+                None
+            }
+            None => None,
+        };
+        let warm = match prepared {
+            Some(w) => {
+                // feedback phase: the prepared OCP with the measured state
+                self.ocp.x0 = *x0;
+                w
+            }
+            None => {
+                self.build_ocp(t, step, phase, x0, reference);
+                self.warm_start()
+            }
+        };
         let result = self.backend.solve(&self.ocp, &mut self.iterate);
         let (status, report, error) = match result {
             Ok(r) => (r.status, Some(r), None),
@@ -296,6 +367,7 @@ impl NmpcController {
             };
             self.iterate.invalidate();
             self.backend.reset();
+            self.pending = None;
             ControlOutput {
                 tau,
                 status,

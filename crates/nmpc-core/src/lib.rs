@@ -45,12 +45,12 @@ pub use backend::{
 };
 pub use controller::{ControlOutput, ControllerError, HorizonReference, NmpcController, RefPoint};
 pub use ocp::{Ocp, OcpInstance, StageInstance, StageLinearization, StageSpec, OCP_SCHEMA};
+pub use riccati::RiccatiBackend;
 pub use settings::{
     HorizonSettings, IntegratorMethod, IntegratorSettings, Limits, NmpcSettings, SettingsError,
     TorqueReference, WeightMatrix, Weights,
 };
 pub use slsqp::SlsqpSettings;
-pub use riccati::RiccatiBackend;
 pub use sqp::{SqpBackend, SqpMode, SqpSettings};
 
 pub use biped_model::{Mat5, Vec5};

@@ -250,61 +250,100 @@ impl Ocp {
 
     /// Violations of the limits at `(u, x)`, as (largest, worst five by name).
     /// With `gaps`, the dynamics defects `Φ_j(x_j) − x_{j+1}` are included.
+    /// A NaN counts as an infinite violation (fail closed). Only the five
+    /// worst are named, so the call does not allocate per constraint.
     pub fn violations(
         &self,
         u: &[Vec5],
         xs: &[Vec10],
         gaps: Option<&[Vec10]>,
     ) -> (f64, Vec<Violation>) {
-        let mut all: Vec<Violation> = Vec::new();
-        let mut push = |name: String, amount: f64| {
-            // NaN counts as an infinite violation (fail closed)
+        // (amount, kind, stage, component); kind 0 tau upper, 1 tau lower, 2 q upper, 3 q lower, 4 dynamics
+        let mut worst: [(f64, u8, usize, usize); 5] = [(0.0, 0, 0, 0); 5];
+        let mut max = 0.0f64;
+        let mut push = |amount: f64, kind: u8, stage: usize, comp: usize| {
             let a = if amount.is_nan() {
                 f64::INFINITY
             } else {
                 amount
             };
             if a > 0.0 {
-                all.push(Violation { name, amount: a });
+                max = max.max(a);
+                if a > worst[4].0 {
+                    worst[4] = (a, kind, stage, comp);
+                    worst.sort_by(|x, y| y.0.total_cmp(&x.0));
+                }
             }
         };
         for (i, ui) in u.iter().enumerate() {
             for k in 0..5 {
-                push(
-                    format!("tau{} upper, stage {i}", k + 1),
-                    ui[k] - self.tau_max[k],
-                );
-                push(
-                    format!("tau{} lower, stage {i}", k + 1),
-                    self.tau_min[k] - ui[k],
-                );
+                push(ui[k] - self.tau_max[k], 0, i, k);
+                push(self.tau_min[k] - ui[k], 1, i, k);
             }
         }
         for (j, x) in xs.iter().enumerate() {
             let (th, _) = split(x);
             let q = relative_angles(&th);
             for k in 0..5 {
-                push(
-                    format!("q{} upper, stage {}", k, j + 1),
-                    q[k] - self.q_max[k],
-                );
-                push(
-                    format!("q{} lower, stage {}", k, j + 1),
-                    self.q_min[k] - q[k],
-                );
+                push(q[k] - self.q_max[k], 2, j + 1, k);
+                push(self.q_min[k] - q[k], 3, j + 1, k);
             }
         }
         if let Some(g) = gaps {
             for (j, gj) in g.iter().enumerate() {
                 for k in 0..10 {
-                    push(format!("dynamics x{}, stage {j}", k + 1), gj[k].abs());
+                    push(gj[k].abs(), 4, j, k);
                 }
             }
         }
-        all.sort_by(|a, b| b.amount.total_cmp(&a.amount));
-        let max = all.first().map(|v| v.amount).unwrap_or(0.0);
-        all.truncate(5);
-        (max, all)
+        let named = worst
+            .iter()
+            .filter(|w| w.0 > 0.0)
+            .map(|&(amount, kind, stage, k)| Violation {
+                name: match kind {
+                    0 => format!("tau{} upper, stage {stage}", k + 1),
+                    1 => format!("tau{} lower, stage {stage}", k + 1),
+                    2 => format!("q{k} upper, stage {stage}"),
+                    3 => format!("q{k} lower, stage {stage}"),
+                    _ => format!("dynamics x{}, stage {stage}", k + 1),
+                },
+                amount,
+            })
+            .collect();
+        (max, named)
+    }
+
+    /// Largest violation only (no names, no allocation).
+    pub fn max_violation(&self, u: &[Vec5], xs: &[Vec10], gaps: Option<&[Vec10]>) -> f64 {
+        let mut max = 0.0f64;
+        let mut upd = |a: f64| {
+            if a.is_nan() {
+                max = f64::INFINITY;
+            } else if a > max {
+                max = a;
+            }
+        };
+        for ui in u {
+            for k in 0..5 {
+                upd(ui[k] - self.tau_max[k]);
+                upd(self.tau_min[k] - ui[k]);
+            }
+        }
+        for x in xs {
+            let q = relative_angles(&split(x).0);
+            for k in 0..5 {
+                upd(q[k] - self.q_max[k]);
+                upd(self.q_min[k] - q[k]);
+            }
+        }
+        if let Some(g) = gaps {
+            for gj in g {
+                for k in 0..10 {
+                    upd(gj[k].abs());
+                }
+            }
+        }
+        max
     }
 }
 

@@ -234,7 +234,8 @@ impl RiccatiQp {
     #[inline]
     fn node_hessian(&self, n: usize) -> Mat10 {
         let mut q = Mat10::zeros();
-        q.fixed_view_mut::<5, 5>(0, 0).copy_from(&self.node_theta_hessian(&self.wn[n]));
+        q.fixed_view_mut::<5, 5>(0, 0)
+            .copy_from(&self.node_theta_hessian(&self.wn[n]));
         for k in 0..5 {
             q[(k, k)] += self.reg;
             q[(5 + k, 5 + k)] += self.reg.max(1e-12);
@@ -279,15 +280,21 @@ impl RiccatiQp {
             let (a, b) = (&self.a[j], &self.b[j]);
             let nn = self.pxx[nc] * b;
             let btpxu = b.transpose() * self.pxu[nc];
-            let huu = self.input_hessian(j) + b.transpose() * nn + btpxu + btpxu.transpose() + self.puu[nc];
+            let huu = self.input_hessian(j)
+                + b.transpose() * nn
+                + btpxu
+                + btpxu.transpose()
+                + self.puu[nc];
             let hux = (nn + self.pxu[nc]).transpose() * a;
-            let l = chol5(&((huu + huu.transpose()) * 0.5)).ok_or("junction Huu not positive definite")?;
+            let l = chol5(&((huu + huu.transpose()) * 0.5))
+                .ok_or("junction Huu not positive definite")?;
             let k = -chol_solve(&l, &hux);
             self.huu_l[j] = l;
             self.hux[j] = hux;
             self.k_mat[j] = k;
             if j >= 1 {
-                let mut p = a.transpose() * (self.pxx[nc] * a) + hux.transpose() * k + self.node_hessian(j);
+                let mut p =
+                    a.transpose() * (self.pxx[nc] * a) + hux.transpose() * k + self.node_hessian(j);
                 p = (p + p.transpose()) * 0.5;
                 self.p_head[j] = p;
             }
@@ -473,7 +480,8 @@ impl RiccatiQp {
         for n in 1..=np {
             let mut v = [0.0; 10];
             for k in 0..10 {
-                v[k] = self.wn[n][k] * self.rs_node[n][k] - (self.corr_n[n][k] - sigma_mu) / self.sn[n][k];
+                v[k] = self.wn[n][k] * self.rs_node[n][k]
+                    - (self.corr_n[n][k] - sigma_mu) / self.sn[n][k];
             }
             let g = rt_times(&Vec5::from_fn(|k, _| v[k] - v[5 + k]));
             for k in 0..5 {
@@ -482,7 +490,8 @@ impl RiccatiQp {
         }
         for i in 0..nc {
             for k in 0..5 {
-                let vu = self.wu[i][k] * self.rs_in[i][k] - (self.corr_u[i][k] - sigma_mu) / self.su[i][k];
+                let vu = self.wu[i][k] * self.rs_in[i][k]
+                    - (self.corr_u[i][k] - sigma_mu) / self.su[i][k];
                 let vl = self.wu[i][5 + k] * self.rs_in[i][5 + k]
                     - (self.corr_u[i][5 + k] - sigma_mu) / self.su[i][5 + k];
                 self.rt[i][k] += vu - vl;
@@ -511,7 +520,11 @@ impl RiccatiQp {
         }
         for i in 0..nc {
             for k in 0..10 {
-                let cd = if k < 5 { self.ddu[i][k] } else { -self.ddu[i][k - 5] };
+                let cd = if k < 5 {
+                    self.ddu[i][k]
+                } else {
+                    -self.ddu[i][k - 5]
+                };
                 let ds = -self.rs_in[i][k] - cd;
                 let rc = self.lu[i][k] * self.su[i][k] + self.corr_u[i][k] - sigma_mu;
                 let dl = -(rc + self.lu[i][k] * ds) / self.su[i][k];
@@ -553,9 +566,69 @@ impl QpSubsolver for RiccatiQp {
         s: &SqpSettings,
         step: &mut QpStep,
     ) -> QpOutcome {
+        if !self.load(ocp, lin, gaps, u, x) {
+            return QpOutcome::Infeasible;
+        }
+        for w in self.wn.iter_mut().chain(self.wu.iter_mut()) {
+            *w = [0.0; 10];
+        }
+        if let Err(e) = self.factorize() {
+            return QpOutcome::Failed(e);
+        }
+        self.finish_solve(s, step)
+    }
+
+    fn prepare_qp(
+        &mut self,
+        ocp: &Ocp,
+        lin: &[StageLinearization],
+        gaps: &[Vec10],
+        u: &[Vec5],
+        x: &[Vec10],
+        _s: &SqpSettings,
+    ) -> bool {
+        if !self.load(ocp, lin, gaps, u, x) {
+            return false;
+        }
+        for w in self.wn.iter_mut().chain(self.wu.iter_mut()) {
+            *w = [0.0; 10];
+        }
+        self.factorize().is_ok()
+    }
+
+    fn solve_prepared(
+        &mut self,
+        _ocp: &Ocp,
+        _lin: &[StageLinearization],
+        gaps: &[Vec10],
+        _u: &[Vec5],
+        _x: &[Vec10],
+        s: &SqpSettings,
+        step: &mut QpStep,
+    ) -> QpOutcome {
+        // only stage 0's defect carries the measured state
+        self.d[0] = gaps[0];
+        self.finish_solve(s, step)
+    }
+
+    fn last_iterations(&self) -> usize {
+        self.iters
+    }
+
+    fn reset(&mut self) {}
+}
+
+impl RiccatiQp {
+    /// Load the QP data; false if the bounds are contradictory.
+    fn load(
+        &mut self,
+        ocp: &Ocp,
+        lin: &[StageLinearization],
+        gaps: &[Vec10],
+        u: &[Vec5],
+        x: &[Vec10],
+    ) -> bool {
         let (np, nc) = (self.np, self.nc);
-        self.iters = 0;
-        // ---- data
         for j in 0..np {
             self.a[j] = lin[j].a;
             self.b[j] = lin[j].b;
@@ -584,16 +657,17 @@ impl QpSubsolver for RiccatiQp {
         // contradictory bounds: the QP is infeasible whatever the step
         for k in 0..5 {
             if ocp.q_min[k] > ocp.q_max[k] || ocp.tau_min[k] > ocp.tau_max[k] {
-                return QpOutcome::Infeasible;
+                return false;
             }
         }
-        // ---- equality-constrained QP (one Riccati pass)
-        for w in self.wn.iter_mut().chain(self.wu.iter_mut()) {
-            *w = [0.0; 10];
-        }
-        if let Err(e) = self.factorize() {
-            return QpOutcome::Failed(e);
-        }
+        true
+    }
+
+    /// With the barrier-free factorization in place: the equality-QP pass,
+    /// the feasibility test, and the interior point if a limit is active.
+    fn finish_solve(&mut self, s: &SqpSettings, step: &mut QpStep) -> QpOutcome {
+        let (np, nc) = (self.np, self.nc);
+        self.iters = 0;
         for v in self.du.iter_mut() {
             *v = Vec5::zeros();
         }
@@ -696,13 +770,15 @@ impl QpSubsolver for RiccatiQp {
             let mut mu_aff = 0.0;
             for n in 1..=np {
                 for k in 0..10 {
-                    mu_aff += (self.sn[n][k] + amax_aff * self.dsn[n][k]) * (self.ln[n][k] + amax_aff * self.dln[n][k]);
+                    mu_aff += (self.sn[n][k] + amax_aff * self.dsn[n][k])
+                        * (self.ln[n][k] + amax_aff * self.dln[n][k]);
                     self.corr_n[n][k] = self.dsn[n][k] * self.dln[n][k];
                 }
             }
             for i in 0..nc {
                 for k in 0..10 {
-                    mu_aff += (self.su[i][k] + amax_aff * self.dsu[i][k]) * (self.lu[i][k] + amax_aff * self.dlu[i][k]);
+                    mu_aff += (self.su[i][k] + amax_aff * self.dsu[i][k])
+                        * (self.lu[i][k] + amax_aff * self.dlu[i][k]);
                     self.corr_u[i][k] = self.dsu[i][k] * self.dlu[i][k];
                 }
             }
@@ -755,10 +831,4 @@ impl QpSubsolver for RiccatiQp {
             QpOutcome::Inexact
         }
     }
-
-    fn last_iterations(&self) -> usize {
-        self.iters
-    }
-
-    fn reset(&mut self) {}
 }

@@ -348,7 +348,6 @@ impl MsQp {
     }
 }
 
-
 /// A QP subproblem solver of the SQP: given the stage linearizations, the
 /// defects and the iterate, return the step `(Δτ, Δx)` and the multipliers of
 /// every QP row in the layout `[dynamics 10Np | q upper 5Np | q lower 5Np |
@@ -370,6 +369,34 @@ pub trait QpSubsolver {
         settings: &SqpSettings,
         step: &mut QpStep,
     ) -> QpOutcome;
+    /// Real-time-iteration preparation: everything of the next QP that does
+    /// not depend on the initial state (for the Riccati solver: the data and
+    /// the factorization). Default: nothing.
+    fn prepare_qp(
+        &mut self,
+        _ocp: &Ocp,
+        _lin: &[StageLinearization],
+        _gaps: &[Vec10],
+        _u: &[Vec5],
+        _x: &[Vec10],
+        _settings: &SqpSettings,
+    ) -> bool {
+        false
+    }
+    /// Feedback after [`QpSubsolver::prepare_qp`]: only the defect of stage 0
+    /// (which carries the new initial state) changed. Default: a full solve.
+    fn solve_prepared(
+        &mut self,
+        ocp: &Ocp,
+        lin: &[StageLinearization],
+        gaps: &[Vec10],
+        u: &[Vec5],
+        x: &[Vec10],
+        settings: &SqpSettings,
+        step: &mut QpStep,
+    ) -> QpOutcome {
+        self.solve_qp(ocp, lin, gaps, u, x, settings, step)
+    }
     /// Interior-point iterations of the last solve.
     fn last_iterations(&self) -> usize;
     /// Drop carried state.
@@ -456,9 +483,9 @@ impl QpSubsolver for ClarabelQp {
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
                 return QpOutcome::Infeasible
             }
-            SolverStatus::MaxIterations | SolverStatus::MaxTime | SolverStatus::InsufficientProgress => {
-                QpOutcome::Inexact
-            }
+            SolverStatus::MaxIterations
+            | SolverStatus::MaxTime
+            | SolverStatus::InsufficientProgress => QpOutcome::Inexact,
             other => return QpOutcome::Failed(format!("clarabel status {other:?}")),
         };
         let sol = &qp.solver.as_ref().expect("solver").solution;
@@ -506,6 +533,8 @@ pub struct SqpCore<Q: QpSubsolver> {
     y: Vec<f64>,
     y_valid: bool,
     merit_mu: f64,
+    /// RTI preparation done for this predicted initial state (time it took, evaluations)
+    prepared: Option<(Vec10, f64, usize, bool)>,
 }
 
 /// The `sqp` backend: the SQP with clarabel QPs.
@@ -534,6 +563,7 @@ impl<Q: QpSubsolver> SqpCore<Q> {
             y: Vec::new(),
             y_valid: false,
             merit_mu: 0.0,
+            prepared: None,
         }
     }
 
@@ -660,7 +690,6 @@ pub(crate) fn cold_start(ocp: &Ocp, ws: &mut PredictionWorkspace, it: &mut Itera
     it.valid = true;
 }
 
-
 /// `∇f(z)ᵀ Δz` of the objective.
 fn grad_dot_step(ocp: &Ocp, u: &[Vec5], x: &[Vec10], du: &[Vec5], dx: &[Vec10]) -> f64 {
     let mut g = 0.0;
@@ -680,7 +709,56 @@ impl<Q: QpSubsolver> OptimizerBackend for SqpCore<Q> {
         self.qp.backend_name()
     }
 
+    fn prepare(&mut self, ocp: &Ocp, it: &mut Iterate) -> Result<bool, SolveError> {
+        self.prepared = None;
+        if self.settings.mode != SqpMode::RealTimeIteration {
+            return Ok(false);
+        }
+        let t = Instant::now();
+        ocp.check().map_err(SolveError::InvalidProblem)?;
+        self.ensure_workspace(ocp);
+        let np = ocp.np();
+        let ws = self.ws.as_mut().expect("workspace");
+        if !it.fits(ocp)
+            || !it.u.iter().all(|u| u.iter().all(|v| v.is_finite()))
+            || !all_finite(&it.x)
+        {
+            cold_start(ocp, ws, it);
+            self.y_valid = false;
+        }
+        let mut xprev = ocp.x0;
+        for j in 0..np {
+            let u = it.u[ocp.input_index(j)];
+            if ocp
+                .linearize_stage(ws, j, &xprev, &u, &mut self.lin[j])
+                .is_err()
+            {
+                return Ok(false);
+            }
+            self.gaps[j] = self.lin[j].x_next - it.x[j];
+            xprev = it.x[j];
+        }
+        if !all_finite(&self.gaps) {
+            return Ok(false);
+        }
+        let s = self.settings.clone();
+        let qp_ready = self
+            .qp
+            .prepare_qp(ocp, &self.lin, &self.gaps, &it.u, &it.x, &s);
+        self.prepared = Some((ocp.x0, t.elapsed().as_secs_f64(), np, qp_ready));
+        Ok(true)
+    }
+
+    fn supports_preparation(&self) -> bool {
+        self.settings.mode == SqpMode::RealTimeIteration
+    }
+
+    fn discard_preparation(&mut self) {
+        self.prepared = None;
+    }
+
     fn reset(&mut self) {
+        self.prepared = None;
         self.y_valid = false;
         self.merit_mu = 0.0;
         self.qp.reset();
@@ -719,36 +797,57 @@ impl<Q: QpSubsolver> OptimizerBackend for SqpCore<Q> {
         let mut iterations = 0usize;
         let mut qp_iters = 0usize;
         let mut linearized_at_current = false;
+        let mut prepared = self
+            .prepared
+            .take()
+            .filter(|_| s.mode == SqpMode::RealTimeIteration);
+        if let Some((_, t_prep, ev, _)) = prepared {
+            times.preparation = t_prep;
+            evals += ev;
+        }
         for iter in 0..max_iter {
             if t_start.elapsed().as_secs_f64() > s.time_limit {
                 status = Some(SolveStatus::TimeLimit);
                 break;
             }
-            // ---- linearize
-            let tl = Instant::now();
-            let mut xprev = ocp.x0;
-            let mut fail = false;
-            for j in 0..np {
-                let u = it.u[ocp.input_index(j)];
-                if ocp
-                    .linearize_stage(ws, j, &xprev, &u, &mut self.lin[j])
-                    .is_err()
-                {
-                    fail = true;
+            let mut use_prepared = false;
+            if let Some((x0p, _, _, qp_ready)) = prepared.take() {
+                // feedback: the linearization was made at the predicted x̄0;
+                // the measured x0 enters through stage 0's defect, to first
+                // order: d_0 += A_0 (x0 − x̄0)
+                let e0 = ocp.x0 - x0p;
+                let corr = self.lin[0].a * e0;
+                self.lin[0].x_next += corr;
+                self.gaps[0] += corr;
+                linearized_at_current = true;
+                use_prepared = qp_ready;
+            } else {
+                // ---- linearize
+                let tl = Instant::now();
+                let mut xprev = ocp.x0;
+                let mut fail = false;
+                for j in 0..np {
+                    let u = it.u[ocp.input_index(j)];
+                    if ocp
+                        .linearize_stage(ws, j, &xprev, &u, &mut self.lin[j])
+                        .is_err()
+                    {
+                        fail = true;
+                        break;
+                    }
+                    self.gaps[j] = self.lin[j].x_next - it.x[j];
+                    xprev = it.x[j];
+                }
+                evals += np;
+                times.linearize += tl.elapsed().as_secs_f64();
+                linearized_at_current = true;
+                if fail || !all_finite(&self.gaps) {
+                    status = Some(SolveStatus::NumericalFailure);
                     break;
                 }
-                self.gaps[j] = self.lin[j].x_next - it.x[j];
-                xprev = it.x[j];
-            }
-            evals += np;
-            times.linearize += tl.elapsed().as_secs_f64();
-            linearized_at_current = true;
-            if fail || !all_finite(&self.gaps) {
-                status = Some(SolveStatus::NumericalFailure);
-                break;
             }
             // ---- convergence test with the current multipliers
-            let (max_viol, _) = ocp.violations(&it.u, &it.x, Some(&self.gaps));
+            let max_viol = ocp.max_violation(&it.u, &it.x, Some(&self.gaps));
             if self.y_valid {
                 let (dual, compl) = kkt_measures(ocp, &it.u, &it.x, &self.lin, &self.y);
                 kkt = dual;
@@ -759,8 +858,13 @@ impl<Q: QpSubsolver> OptimizerBackend for SqpCore<Q> {
             }
             // ---- QP
             let tq = Instant::now();
-            let outcome =
-                self.qp.solve_qp(ocp, &self.lin, &self.gaps, &it.u, &it.x, &s, &mut self.step);
+            let outcome = if use_prepared {
+                self.qp
+                    .solve_prepared(ocp, &self.lin, &self.gaps, &it.u, &it.x, &s, &mut self.step)
+            } else {
+                self.qp
+                    .solve_qp(ocp, &self.lin, &self.gaps, &it.u, &it.x, &s, &mut self.step)
+            };
             times.qp += tq.elapsed().as_secs_f64();
             qp_iters += self.qp.last_iterations();
             iterations = iter + 1;
@@ -888,6 +992,7 @@ impl<Q: QpSubsolver> OptimizerBackend for SqpCore<Q> {
             self.merit_mu = 0.0;
         }
         times.total = t_start.elapsed().as_secs_f64();
+        times.feedback = times.total;
         report.status = status;
         report.iterations = iterations;
         report.qp_iterations = qp_iters;

@@ -102,8 +102,10 @@ pub struct LogRow {
     pub tip: [f64; 2],
     /// Stance foot, world x [m] (joint points follow from θ and this).
     pub stance_foot_x: f64,
-    /// Solve time [ms].
+    /// Solve time [ms] (the feedback phase when the tick was prepared).
     pub solve_ms: f64,
+    /// Real-time-iteration preparation time for the next tick [ms] (0 if none).
+    pub prep_ms: f64,
     /// Solve status.
     pub status: &'static str,
     /// SQP iterations.
@@ -190,6 +192,9 @@ pub struct Summary {
     pub torque_saturation_count: usize,
     /// Solve time distribution [ms].
     pub solve_time_ms: Distribution,
+    /// Real-time-iteration preparation time distribution [ms] (zeros when the
+    /// backend or mode has no preparation/feedback split).
+    pub preparation_time_ms: Distribution,
     /// Ticks whose solve was not usable.
     pub solver_failures: usize,
     /// Ticks that applied a fallback torque.
@@ -258,6 +263,7 @@ pub struct Simulation {
     last_iters: usize,
     last_warm: bool,
     last_fallback: bool,
+    last_prep_ms: f64,
 }
 
 fn arr5(v: &Vec5) -> [f64; 5] {
@@ -349,6 +355,7 @@ impl Simulation {
             last_iters: 0,
             last_warm: false,
             last_fallback: false,
+            last_prep_ms: 0.0,
         };
         sim.event(0.0, 0, "initial_state", format!("initial rates projected onto the rear-foot constraint: |Δθ̇| = {init_correction:.6} rad/s"));
         Ok(sim)
@@ -431,6 +438,18 @@ impl Simulation {
                 .control(st.t, st.step, st.phase, &x0, &adapter)
         };
         self.tau_nmpc = out.tau;
+        // real-time iteration: prepare the next tick from the predicted state
+        // (linearize and factor before the measurement; timed separately)
+        let tc = self.scenario.simulation.control_period;
+        if let Some(xp) = self.controller.predicted_state(tc) {
+            let adapter = ReferenceAdapter(&self.reference);
+            self.last_prep_ms = 1e3
+                * self
+                    .controller
+                    .prepare(st.t + tc, st.step, st.phase, &xp, &adapter);
+        } else {
+            self.last_prep_ms = 0.0;
+        }
         let solve_ms = out
             .report
             .as_ref()
@@ -630,6 +649,7 @@ impl Simulation {
             tip: [s.stance_foot[0] + p.tip[0], p.tip[1]],
             stance_foot_x: s.stance_foot[0],
             solve_ms: self.last_solve_ms,
+            prep_ms: self.last_prep_ms,
             status: self.last_status,
             iterations: self.last_iters,
             warm: self.last_warm,
@@ -753,6 +773,7 @@ impl Simulation {
         let mut est_sq = 0.0;
         let mut est_n = 0usize;
         let mut solve = Vec::new();
+        let mut prep = Vec::new();
         let mut iters = 0.0;
         for r in &self.rows {
             for k in 0..5 {
@@ -769,6 +790,7 @@ impl Simulation {
                 est_n += 5;
             }
             solve.push(r.solve_ms);
+            prep.push(r.prep_ms);
             iters += r.iterations as f64;
         }
         let rms: [f64; 5] = std::array::from_fn(|k| (sq[k] / n).sqrt());
@@ -796,6 +818,7 @@ impl Simulation {
             peak_torque_nm: peak,
             torque_saturation_count: self.saturation_count,
             solve_time_ms: Distribution::of(&solve),
+            preparation_time_ms: Distribution::of(&prep),
             solver_failures: self.solver_failures,
             fallbacks: self.fallbacks,
             real_time_factor: if self.wall > 0.0 {
