@@ -424,6 +424,8 @@ mod imp {
                 qp: total - ev.time_linearize,
                 line_search: 0.0,
                 total,
+                preparation: 0.0,
+                feedback: total,
             };
             report.solve_time = total;
             Ok(report)
