@@ -6,8 +6,14 @@
 #![allow(missing_docs)]
 
 mod model_cmd;
+mod ocp_cmd;
 mod output;
+mod plots;
 mod reference_cmd;
+mod report;
+mod solve_cmd;
+mod sweep_cmd;
+mod sweep_plot;
 mod test_cmd;
 mod walk_cmd;
 
@@ -29,6 +35,14 @@ enum Cmd {
     Reference(reference_cmd::Args),
     /// Run a scenario in closed loop and write summary, log, events and run record.
     Walk(walk_cmd::Args),
+    /// Run a scenario up to a time and write the OCP of that control tick (JSON).
+    Ocp(ocp_cmd::Args),
+    /// Solve one OCP instance (JSON) with a backend and report the result.
+    Solve(solve_cmd::Args),
+    /// Run every scenario × backend × observer × horizon combination in parallel.
+    Sweep(sweep_cmd::Args),
+    /// Join the outputs of sweep shards.
+    SweepMerge(sweep_cmd::MergeArgs),
     /// Run the whole test suite (adds the NLopt backend when CMake is available).
     Test(test_cmd::Args),
 }
@@ -71,6 +85,10 @@ fn main() -> ExitCode {
         Cmd::Reference(a) => reference_cmd::run(a),
         Cmd::Test(a) => test_cmd::run(a),
         Cmd::Walk(a) => walk_cmd::run(a),
+        Cmd::Sweep(a) => sweep_cmd::run(a),
+        Cmd::SweepMerge(a) => sweep_cmd::merge(a),
+        Cmd::Ocp(a) => ocp_cmd::run(a),
+        Cmd::Solve(a) => solve_cmd::run(a),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,

@@ -69,57 +69,89 @@ fn csv_f(v: f64) -> String {
     format!("{v:?}")
 }
 
-/// Write log.csv.
-pub fn write_log(path: &Path, r: &RunResult) -> std::io::Result<()> {
-    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+/// Scalar columns of log.csv after the vector blocks, with their values.
+const SCALAR_COLUMNS: [&str; 11] = [
+    "hip_x",
+    "hip_y",
+    "tip_x",
+    "tip_y",
+    "stance_foot_x",
+    "solve_ms",
+    "prep_ms",
+    "linearize_ms",
+    "qp_ms",
+    "line_search_ms",
+    "observer_ms",
+];
+
+fn scalar_values(row: &walker_sim::LogRow) -> [f64; 11] {
+    [
+        row.hip[0],
+        row.hip[1],
+        row.tip[0],
+        row.tip[1],
+        row.stance_foot_x,
+        row.solve_ms,
+        row.prep_ms,
+        row.linearize_ms,
+        row.qp_ms,
+        row.line_search_ms,
+        row.observer_ms,
+    ]
+}
+
+const VECTOR_COLUMNS: [&str; 7] = [
+    "theta",
+    "thetadot",
+    "theta_ref",
+    "tau",
+    "tau_nmpc",
+    "td_true",
+    "td_hat",
+];
+const TRAILING_COLUMNS: [&str; 4] = ["status", "iterations", "warm", "fallback"];
+
+/// The header of log.csv (one tidy table: time first, SI units, radians).
+pub fn log_header() -> Vec<String> {
     let mut h = vec!["t".to_string(), "phase".into(), "step".into()];
-    for name in [
-        "theta",
-        "thetadot",
-        "theta_ref",
-        "tau",
-        "tau_nmpc",
-        "td_true",
-        "td_hat",
-    ] {
+    for name in VECTOR_COLUMNS {
         for k in 1..=5 {
             h.push(format!("{name}{k}"));
         }
     }
-    h.extend(
-        [
-            "hip_x",
-            "hip_y",
-            "tip_x",
-            "tip_y",
-            "solve_ms",
-            "status",
-            "iterations",
-            "warm",
-            "fallback",
-        ]
-        .map(String::from),
-    );
-    writeln!(f, "{}", h.join(","))?;
+    h.extend(SCALAR_COLUMNS.map(String::from));
+    h.extend(TRAILING_COLUMNS.map(String::from));
+    h
+}
+
+/// The cells of one log.csv row, in the order of [`log_header`].
+pub fn log_cells(row: &walker_sim::LogRow) -> Vec<String> {
+    let mut c = vec![csv_f(row.t), row.phase.to_string(), row.step.to_string()];
+    for a in [
+        &row.theta,
+        &row.thetadot,
+        &row.theta_ref,
+        &row.tau,
+        &row.tau_nmpc,
+        &row.td_true,
+        &row.td_hat,
+    ] {
+        c.extend(a.iter().map(|v| csv_f(*v)));
+    }
+    c.extend(scalar_values(row).map(csv_f));
+    c.push(row.status.to_string());
+    c.push(row.iterations.to_string());
+    c.push(row.warm.to_string());
+    c.push(row.fallback.to_string());
+    c
+}
+
+/// Write log.csv.
+pub fn write_log(path: &Path, r: &RunResult) -> std::io::Result<()> {
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(f, "{}", log_header().join(","))?;
     for row in &r.rows {
-        let mut c = vec![csv_f(row.t), row.phase.to_string(), row.step.to_string()];
-        for a in [
-            &row.theta,
-            &row.thetadot,
-            &row.theta_ref,
-            &row.tau,
-            &row.tau_nmpc,
-            &row.td_true,
-            &row.td_hat,
-        ] {
-            c.extend(a.iter().map(|v| csv_f(*v)));
-        }
-        c.extend([row.hip[0], row.hip[1], row.tip[0], row.tip[1], row.stance_foot_x, row.solve_ms, row.prep_ms].map(csv_f));
-        c.push(row.status.to_string());
-        c.push(row.iterations.to_string());
-        c.push(row.warm.to_string());
-        c.push(row.fallback.to_string());
-        writeln!(f, "{}", c.join(","))?;
+        writeln!(f, "{}", log_cells(row).join(","))?;
     }
     f.flush()
 }
@@ -210,10 +242,18 @@ pub fn print_summary(s: &Summary) {
         "  solve [ms]        p50 {:.2}  p95 {:.2}  max {:.2}   failures {}  fallbacks {}  mean iterations {:.2}",
         s.solve_time_ms.p50, s.solve_time_ms.p95, s.solve_time_ms.max, s.solver_failures, s.fallbacks, s.mean_iterations
     );
+    let t = &s.timing_ms;
+    println!(
+        "  per tick [ms]     linearize p50 {:.3}  QP p50 {:.3}  line search p50 {:.3}  observer p50 {:.3}",
+        t.linearize.p50, t.qp.p50, t.line_search.p50, t.observer.p50
+    );
     if s.preparation_time_ms.max > 0.0 {
         println!(
             "  RTI split [ms]    preparation p50 {:.3} p95 {:.3}   feedback p50 {:.3} p95 {:.3}",
-            s.preparation_time_ms.p50, s.preparation_time_ms.p95, s.solve_time_ms.p50, s.solve_time_ms.p95
+            s.preparation_time_ms.p50,
+            s.preparation_time_ms.p95,
+            s.solve_time_ms.p50,
+            s.solve_time_ms.p95
         );
     }
     if let Some(e) = s.disturbance_estimate_rms_error_nm {
@@ -223,4 +263,66 @@ pub fn print_summary(s: &Summary) {
         "  contact violations {}  joint-limit violations {}  initial |Δθ̇| {:.4} rad/s  max CoP {:.3} m  real-time factor {:.2}",
         s.contact_violations, s.joint_limit_violations, s.initial_velocity_correction, s.max_cop_offset_m, s.real_time_factor
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_header_and_rows_have_the_same_columns() {
+        let row = walker_sim::LogRow {
+            t: 0.5,
+            phase: "ssp",
+            step: 1,
+            theta: [0.1; 5],
+            thetadot: [0.2; 5],
+            theta_ref: [0.3; 5],
+            tau: [1.0; 5],
+            tau_nmpc: [2.0; 5],
+            td_true: [3.0; 5],
+            td_hat: [4.0; 5],
+            hip: [0.1, 0.58],
+            tip: [0.2, 0.0],
+            stance_foot_x: 0.36,
+            solve_ms: 1.5,
+            prep_ms: 0.1,
+            linearize_ms: 0.5,
+            qp_ms: 0.7,
+            line_search_ms: 0.2,
+            observer_ms: 0.01,
+            status: "converged",
+            iterations: 2,
+            warm: true,
+            fallback: false,
+        };
+        let h = log_header();
+        let c = log_cells(&row);
+        assert_eq!(h.len(), c.len());
+        let at = |name: &str| c[h.iter().position(|x| x == name).unwrap()].clone();
+        assert_eq!(at("stance_foot_x"), "0.36");
+        assert_eq!(at("prep_ms"), "0.1");
+        assert_eq!(at("observer_ms"), "0.01");
+        assert_eq!(at("status"), "converged");
+        assert_eq!(at("theta_ref5"), "0.3");
+        for required in [
+            "t",
+            "phase",
+            "step",
+            "theta1",
+            "thetadot5",
+            "theta_ref1",
+            "tau1",
+            "td_true1",
+            "td_hat5",
+            "hip_x",
+            "hip_y",
+            "tip_x",
+            "tip_y",
+            "solve_ms",
+            "status",
+        ] {
+            assert!(h.iter().any(|x| x == required), "{required}");
+        }
+    }
 }

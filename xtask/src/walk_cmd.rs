@@ -23,6 +23,13 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Skip the companion run with the observer feedback flipped (written to
+    /// OUT/compare/; the figures then show this run only).
+    #[arg(long)]
+    pub no_compare: bool,
+    /// Skip the figures (OUT/plots/*.svg) and OUT/report.html.
+    #[arg(long)]
+    pub no_report: bool,
 }
 
 /// Load a scenario from a RON file or from a `run.json` (its `scenario` field).
@@ -55,8 +62,10 @@ pub fn backend_by_name(name: &str) -> Result<BackendSettings, CmdError> {
             ..SqpSettings::default()
         })),
         "slsqp" => Ok(BackendSettings::Slsqp(SlsqpSettings::default())),
+        "riccati" => Ok(BackendSettings::Riccati(SqpSettings::default())),
+        "riccati-rti" => Ok(BackendSettings::Riccati(SqpSettings { mode: nmpc_core::SqpMode::RealTimeIteration, ..SqpSettings::default() })),
         other => Err(CmdError::usage(format!(
-            "--backend: unknown backend `{other}` (expected sqp, sqp-rti or slsqp)"
+            "--backend: unknown backend `{other}` (expected sqp, sqp-rti, riccati, riccati-rti or slsqp)"
         ))),
     }
 }
@@ -73,6 +82,35 @@ pub fn on_off(flag: &str, v: &str) -> Result<bool, CmdError> {
 }
 
 pub fn run(args: Args) -> Result<(), CmdError> {
+    /// Run one simulation with a progress bar (`label` names it).
+    fn simulate(
+        scenario: &Scenario,
+        opts: &RunOptions,
+        quiet: bool,
+        label: &str,
+    ) -> Result<walker_sim::RunResult, CmdError> {
+        let sim = Simulation::new(scenario, opts).map_err(|e| CmdError::usage(e.to_string()))?;
+        let t_end = sim.end_time();
+        let mut last_print = 0.0;
+        let result = sim.run(|t, _| {
+            if !quiet && (t - last_print >= 0.25 || t >= t_end) {
+                last_print = t;
+                let frac = (t / t_end).clamp(0.0, 1.0);
+                let n = (frac * 40.0) as usize;
+                eprint!(
+                    "\r{label}[{}{}] {:5.2}/{:.2} s sim",
+                    "#".repeat(n),
+                    "-".repeat(40 - n),
+                    t,
+                    t_end
+                );
+            }
+        });
+        if !quiet {
+            eprintln!();
+        }
+        Ok(result)
+    }
     let scenario = load_scenario(&args.scenario)?;
     let mut opts = RunOptions::default();
     if let Some(b) = &args.backend {
@@ -85,32 +123,46 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     if let Some(n) = &args.ndo {
         opts.ndo = Some(on_off("--ndo", n)?);
     }
-    let sim = Simulation::new(&scenario, &opts).map_err(|e| CmdError::usage(e.to_string()))?;
-    let t_end = sim.end_time();
     let started = std::time::Instant::now();
-    let mut last_print = 0.0;
-    let quiet = args.quiet;
-    let result = sim.run(|t, _| {
-        if !quiet && (t - last_print >= 0.25 || t >= t_end) {
-            last_print = t;
-            let frac = (t / t_end).clamp(0.0, 1.0);
-            let n = (frac * 40.0) as usize;
-            eprint!(
-                "\r[{}{}] {:5.2}/{:.2} s sim",
-                "#".repeat(n),
-                "-".repeat(40 - n),
-                t,
-                t_end
-            );
-        }
-    });
-    if !quiet {
-        eprintln!();
-    }
+    let result = simulate(&scenario, &opts, args.quiet, "")?;
     let meta = RunMeta::collect(started.elapsed().as_secs_f64());
     write_run(&args.out, &result, &meta)
         .map_err(|e| CmdError::failed(format!("writing outputs to {}: {e}", args.out.display())))?;
     crate::output::print_summary(&result.summary);
+    // companion: the same scenario with the observer feedback flipped
+    let companion = if args.no_compare {
+        None
+    } else {
+        let ndo = !opts.ndo.unwrap_or(scenario.observer.enabled);
+        let copts = RunOptions {
+            ndo: Some(ndo),
+            ..opts.clone()
+        };
+        let label = if ndo { "with NDO " } else { "without NDO " };
+        let c = simulate(&scenario, &copts, args.quiet, label)?;
+        let dir = args.out.join("compare");
+        let write = || -> std::io::Result<()> {
+            std::fs::create_dir_all(&dir)?;
+            std::fs::write(
+                dir.join("summary.json"),
+                serde_json::to_string_pretty(&c.summary)? + "\n",
+            )?;
+            crate::output::write_log(&dir.join("log.csv"), &c)?;
+            crate::output::write_events(&dir.join("events.csv"), &c)
+        };
+        write().map_err(|e| CmdError::failed(format!("writing {}: {e}", dir.display())))?;
+        if let Some(line) = crate::report::comparison(&result, Some(&c)) {
+            println!("compare: {line}");
+        }
+        Some(c)
+    };
+    if !args.no_report {
+        let page =
+            crate::report::write_report(&args.out, &result, companion.as_ref()).map_err(|e| {
+                CmdError::failed(format!("writing the report to {}: {e}", args.out.display()))
+            })?;
+        println!("report: {}", page.display());
+    }
     println!("outputs: {}", args.out.display());
     Ok(())
 }

@@ -209,6 +209,105 @@ fn invalid(origin: &str, field: &str, reason: impl Into<String>) -> ScenarioErro
     }
 }
 
+/// The parser's message with the dotted path of the field at the error
+/// position: RON's own message names the field only for unknown and missing
+/// keys ("17:10-17:11: Expected integer" for `seed: "zero"`).
+fn parse_message(text: &str, e: &ron::error::SpannedError) -> String {
+    let path = field_path_at(text, e.span.start.line, e.span.start.col);
+    if path.is_empty() {
+        format!("{}: {}", e.span, e.code)
+    } else {
+        format!("{}: field `{path}`: {}", e.span, e.code)
+    }
+}
+
+/// The dotted path of the RON field whose value contains the position `line`,
+/// `col` (1-based, columns in characters): the keys (`name:`) of the enclosing
+/// brackets plus the key being read. Comments and strings are skipped; enum
+/// variant and struct names (identifiers not followed by `:`) are not keys.
+fn field_path_at(text: &str, line: usize, col: usize) -> String {
+    // byte offset of the position
+    let mut end = text.len();
+    let mut cur = 1;
+    let mut line_start = 0;
+    for (i, c) in text.char_indices() {
+        if cur == line {
+            line_start = i;
+            break;
+        }
+        if c == '\n' {
+            cur += 1;
+            line_start = i + 1;
+        }
+    }
+    if cur == line {
+        end = text[line_start..]
+            .char_indices()
+            .nth(col.saturating_sub(1))
+            .map_or(text.len(), |(i, _)| line_start + i);
+    }
+    let b = &text.as_bytes()[..end];
+    let mut stack: Vec<Option<String>> = Vec::new();
+    let mut pending: Option<String> = None;
+    let mut i = 0;
+    while i < b.len() {
+        let c = b[i];
+        match c {
+            b'/' if b.get(i + 1) == Some(&b'/') => {
+                while i < b.len() && b[i] != b'\n' {
+                    i += 1;
+                }
+            }
+            b'/' if b.get(i + 1) == Some(&b'*') => {
+                i += 2;
+                while i + 1 < b.len() && !(b[i] == b'*' && b[i + 1] == b'/') {
+                    i += 1;
+                }
+                i += 1;
+            }
+            b'"' => {
+                i += 1;
+                while i < b.len() && b[i] != b'"' {
+                    if b[i] == b'\\' {
+                        i += 1;
+                    }
+                    i += 1;
+                }
+            }
+            b'(' | b'[' | b'{' => stack.push(pending.take()),
+            b')' | b']' | b'}' => {
+                stack.pop();
+                pending = None;
+            }
+            b',' => pending = None,
+            c if c.is_ascii_alphabetic() || c == b'_' => {
+                let s = i;
+                while i < b.len() && (b[i].is_ascii_alphanumeric() || b[i] == b'_') {
+                    i += 1;
+                }
+                let mut j = i;
+                while j < b.len() && b[j].is_ascii_whitespace() {
+                    j += 1;
+                }
+                if b.get(j) == Some(&b':') {
+                    pending = Some(String::from_utf8_lossy(&b[s..i]).into_owned());
+                    i = j;
+                } else {
+                    continue;
+                }
+            }
+            _ => {}
+        }
+        i += 1;
+    }
+    stack
+        .into_iter()
+        .flatten()
+        .chain(pending)
+        .collect::<Vec<_>>()
+        .join(".")
+}
+
 impl Scenario {
     /// Parse and validate a scenario from RON text. `origin` names the source
     /// (the file name) in every error.
@@ -218,7 +317,7 @@ impl Scenario {
     pub fn from_ron(text: &str, origin: &str) -> Result<Self, ScenarioError> {
         let sc: Scenario = ron::from_str(text).map_err(|e| ScenarioError::Parse {
             origin: origin.to_string(),
-            message: e.to_string(),
+            message: parse_message(text, &e),
         })?;
         sc.validate(origin)?;
         Ok(sc)

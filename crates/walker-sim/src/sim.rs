@@ -8,7 +8,7 @@ use biped_model::{
 };
 use ndo::{DisturbanceObserver, Measurement};
 use nmpc_core::prediction::join;
-use nmpc_core::{BackendSettings, HorizonReference, NmpcController, RefPoint, SolveStatus};
+use nmpc_core::{BackendSettings, HorizonReference, NmpcController, RefPoint};
 use serde::Serialize;
 use std::time::Instant;
 use thiserror::Error;
@@ -106,6 +106,14 @@ pub struct LogRow {
     pub solve_ms: f64,
     /// Real-time-iteration preparation time for the next tick [ms] (0 if none).
     pub prep_ms: f64,
+    /// Part of the solve spent linearizing (rollouts, stage Jacobians) [ms].
+    pub linearize_ms: f64,
+    /// Part of the solve spent in QP subproblems (assembly and solve) [ms].
+    pub qp_ms: f64,
+    /// Part of the solve spent in the line search (trial rollouts) [ms].
+    pub line_search_ms: f64,
+    /// Observer updates over the control period [ms].
+    pub observer_ms: f64,
     /// Solve status.
     pub status: &'static str,
     /// SQP iterations.
@@ -161,6 +169,21 @@ impl Distribution {
     }
 }
 
+/// Distributions of the per-phase times of a run [ms].
+#[derive(Debug, Clone, Copy, Serialize, Default, PartialEq)]
+pub struct PhaseTiming {
+    /// Rollouts and stage Jacobians (model, RK4, sensitivities).
+    pub linearize: Distribution,
+    /// QP subproblems (assembly and solve).
+    pub qp: Distribution,
+    /// Merit line search.
+    pub line_search: Distribution,
+    /// Observer updates during the control period.
+    pub observer: Distribution,
+    /// The solve call (feedback phase when prepared).
+    pub total: Distribution,
+}
+
 /// Summary of a run (`summary.json`).
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
@@ -192,6 +215,9 @@ pub struct Summary {
     pub torque_saturation_count: usize,
     /// Solve time distribution [ms].
     pub solve_time_ms: Distribution,
+    /// Compute time per control tick [ms]: solve (feedback) plus the
+    /// preparation made for that tick — the figure to compare backends by.
+    pub tick_time_ms: Distribution,
     /// Real-time-iteration preparation time distribution [ms] (zeros when the
     /// backend or mode has no preparation/feedback split).
     pub preparation_time_ms: Distribution,
@@ -214,6 +240,12 @@ pub struct Summary {
     pub max_cop_offset_m: f64,
     /// Mean SQP iterations per tick.
     pub mean_iterations: f64,
+    /// Mean SQP iterations of the ticks that started warm (shifted previous
+    /// solution) and of those that started cold.
+    pub mean_iterations_warm_cold: [f64; 2],
+    /// Per-phase time per tick [ms]: linearization, QP, line search, observer
+    /// (sum over the control period), and the whole solve.
+    pub timing_ms: PhaseTiming,
     /// Wall time of the run [s].
     pub wall_time_s: f64,
 }
@@ -229,6 +261,8 @@ pub struct RunResult {
     pub summary: Summary,
     /// The resolved scenario, as run.
     pub scenario: Scenario,
+    /// Ticks whose solve failed, with their problem instances (at most 50).
+    pub failures: Vec<FailedTick>,
 }
 
 /// The closed-loop simulation.
@@ -264,6 +298,23 @@ pub struct Simulation {
     last_warm: bool,
     last_fallback: bool,
     last_prep_ms: f64,
+    last_times: nmpc_core::PhaseTimes,
+    last_observer_ms: f64,
+    failures: Vec<FailedTick>,
+}
+
+/// A tick whose solve was not usable, with its exact problem (replayable by
+/// `cargo xtask solve --ocp`).
+#[derive(Debug, Clone)]
+pub struct FailedTick {
+    /// Time of the tick.
+    pub t: f64,
+    /// Step index.
+    pub step: usize,
+    /// Status.
+    pub status: &'static str,
+    /// The problem of that tick, with the warm start it was given.
+    pub instance: nmpc_core::OcpInstance,
 }
 
 fn arr5(v: &Vec5) -> [f64; 5] {
@@ -296,7 +347,7 @@ impl Simulation {
         let v_raw = sc.initial_state.thetadot();
         let v0 = traj_gen::project_dsp_velocity(&truth, &th0, &v_raw);
         let init_correction = (v0 - v_raw).norm();
-        let mut init = sc.initial_state.clone();
+        let mut init = sc.initial_state;
         init.thetadot = arr5(&v0);
         let reference = Reference::new(&nominal, &sc.gait, &init)
             .map_err(|e| SimError::Setup(e.to_string()))?;
@@ -319,7 +370,7 @@ impl Simulation {
         );
         let controller = NmpcController::new(nominal.clone(), sc.controller.clone())
             .map_err(|e| SimError::Setup(e.to_string()))?;
-        let mut observer = DisturbanceObserver::new(nominal.clone(), sc.observer.settings.clone())
+        let mut observer = DisturbanceObserver::new(nominal.clone(), sc.observer.settings)
             .map_err(|e| SimError::Setup(e.to_string()))?;
         observer
             .reset(&Measurement::new(th0, v0))
@@ -356,6 +407,9 @@ impl Simulation {
             last_warm: false,
             last_fallback: false,
             last_prep_ms: 0.0,
+            last_times: nmpc_core::PhaseTimes::default(),
+            last_observer_ms: 0.0,
+            failures: Vec::new(),
         };
         sim.event(0.0, 0, "initial_state", format!("initial rates projected onto the rear-foot constraint: |Δθ̇| = {init_correction:.6} rad/s"));
         Ok(sim)
@@ -455,6 +509,7 @@ impl Simulation {
             .as_ref()
             .map(|r| r.solve_time * 1e3)
             .unwrap_or(0.0);
+        self.last_times = out.report.as_ref().map(|r| r.times).unwrap_or_default();
         self.last_solve_ms = solve_ms;
         self.last_status = out.status.as_str();
         self.last_iters = out.report.as_ref().map(|r| r.iterations).unwrap_or(0);
@@ -462,6 +517,14 @@ impl Simulation {
         self.last_fallback = out.fallback;
         if !out.status.is_usable() {
             self.solver_failures += 1;
+            if self.failures.len() < 50 {
+                self.failures.push(FailedTick {
+                    t: st.t,
+                    step: st.step,
+                    status: out.status.as_str(),
+                    instance: self.controller.ocp().to_instance(None),
+                });
+            }
             let worst = out
                 .report
                 .as_ref()
@@ -497,6 +560,8 @@ impl Simulation {
         let limits = self.scenario.controller.limits;
         let dt = self.scenario.simulation.dt;
         let mut tau_first = Vec5::zeros();
+        let mut obs_time = 0.0;
+        self.last_observer_ms = 0.0;
         for sub in 0..self.substeps {
             let s = *self.plant.state();
             // applied torque: NMPC minus the estimate, saturated
@@ -567,7 +632,14 @@ impl Simulation {
                         }
                         if step + 1 < self.reference.steps().len() {
                             if let Err(err) = self.reference.rephase_touchdown(step, t, foot_x) {
-                                self.fall(t, step, format!("re-phasing failed: {err}"));
+                                // keep the planned schedule: the next step's
+                                // reference continues from its planned start
+                                self.event(
+                                    t,
+                                    step + 1,
+                                    "rephase_failed",
+                                    format!("kept the planned schedule: {err}"),
+                                );
                             } else {
                                 self.event(
                                     t,
@@ -592,6 +664,7 @@ impl Simulation {
                 }
             }
             // observer at the sensor rate
+            let t_obs = Instant::now();
             if switched {
                 if let Err(e) = self.observer.on_leg_switch(&meas) {
                     self.fall(after.t, after.step, format!("observer: {e}"));
@@ -610,7 +683,12 @@ impl Simulation {
                 }
             }
             self.td_hat = self.observer.estimate();
-            self.physical_checks(&tau);
+            obs_time += t_obs.elapsed().as_secs_f64();
+            // at a touchdown the outputs were computed with the old torque
+            // relabelled; the new torque comes with the next tick
+            if !switched {
+                self.physical_checks(&tau);
+            }
             if self.fell.is_some() {
                 break;
             }
@@ -625,6 +703,10 @@ impl Simulation {
             }
         }
         let _ = tau_first;
+        self.last_observer_ms = obs_time * 1e3;
+        if let Some(r) = self.rows.last_mut() {
+            r.observer_ms = self.last_observer_ms;
+        }
         if self.plant.state().t >= self.end_time() - 1e-12 {
             self.finished = true;
         }
@@ -650,6 +732,10 @@ impl Simulation {
             stance_foot_x: s.stance_foot[0],
             solve_ms: self.last_solve_ms,
             prep_ms: self.last_prep_ms,
+            linearize_ms: self.last_times.linearize * 1e3,
+            qp_ms: self.last_times.qp * 1e3,
+            line_search_ms: self.last_times.line_search * 1e3,
+            observer_ms: self.last_observer_ms,
             status: self.last_status,
             iterations: self.last_iters,
             warm: self.last_warm,
@@ -774,7 +860,11 @@ impl Simulation {
         let mut est_n = 0usize;
         let mut solve = Vec::new();
         let mut prep = Vec::new();
+        let mut tick = Vec::new();
+        let mut prev_prep = 0.0;
         let mut iters = 0.0;
+        let (mut wi, mut wn, mut ci, mut cn) = (0.0, 0usize, 0.0, 0usize);
+        let (mut lin, mut qp, mut ls, mut obs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for r in &self.rows {
             for k in 0..5 {
                 let e = (r.theta[k] - r.theta_ref[k]).to_degrees();
@@ -791,7 +881,21 @@ impl Simulation {
             }
             solve.push(r.solve_ms);
             prep.push(r.prep_ms);
+            // the preparation logged on a row is for the next tick
+            tick.push(r.solve_ms + prev_prep);
+            prev_prep = r.prep_ms;
             iters += r.iterations as f64;
+            if r.warm {
+                wi += r.iterations as f64;
+                wn += 1;
+            } else {
+                ci += r.iterations as f64;
+                cn += 1;
+            }
+            lin.push(r.linearize_ms);
+            qp.push(r.qp_ms);
+            ls.push(r.line_search_ms);
+            obs.push(r.observer_ms);
         }
         let rms: [f64; 5] = std::array::from_fn(|k| (sq[k] / n).sqrt());
         let rms_all = (sq.iter().sum::<f64>() / (5.0 * n)).sqrt();
@@ -819,6 +923,7 @@ impl Simulation {
             torque_saturation_count: self.saturation_count,
             solve_time_ms: Distribution::of(&solve),
             preparation_time_ms: Distribution::of(&prep),
+            tick_time_ms: Distribution::of(&tick),
             solver_failures: self.solver_failures,
             fallbacks: self.fallbacks,
             real_time_factor: if self.wall > 0.0 {
@@ -836,14 +941,25 @@ impl Simulation {
             initial_velocity_correction: self.init_correction,
             max_cop_offset_m: self.max_cop,
             mean_iterations: iters / n,
+            mean_iterations_warm_cold: [
+                if wn > 0 { wi / wn as f64 } else { f64::NAN },
+                if cn > 0 { ci / cn as f64 } else { f64::NAN },
+            ],
+            timing_ms: PhaseTiming {
+                linearize: Distribution::of(&lin),
+                qp: Distribution::of(&qp),
+                line_search: Distribution::of(&ls),
+                observer: Distribution::of(&obs),
+                total: Distribution::of(&solve),
+            },
             wall_time_s: self.wall,
         };
-        let _ = SolveStatus::Converged;
         RunResult {
             rows: self.rows,
             events: self.events,
             summary,
             scenario: self.scenario,
+            failures: self.failures,
         }
     }
 }

@@ -1,0 +1,399 @@
+//! NMPC cost per control tick, warm-started, over a realistic closed-loop
+//! sequence, and layer by layer.
+//!
+//! Setup (once, untimed): the paper scenario (`scenarios/paper.ron`, its own
+//! horizon Np = 20, Nc = 10) is run in closed loop with
+//! `walker_sim::Simulation` up to t = 0.29 s; then for 101 consecutive control
+//! ticks (t ≈ 0.29..1.30 s: late single support, the touchdown near 1.02 s
+//! with its event-triggered tick, double support, lift-off near 1.26 s) the
+//! inputs of each tick — `(t, step, phase, x0)` and a clone of the
+//! (re-phased) reference — are recorded.
+//!
+//! The same ticks are replayed at every horizon (the controller's settings
+//! with `horizon.np`/`nc` replaced), so all horizons and backends see the same
+//! states. Recording a closed loop per horizon (`RunOptions::horizon`) is not
+//! possible here: at Np = 10, Nc = 5 the paper run lands 119 ms late at
+//! t = 1.099 s and ends there (the reference cannot be re-phased: the swing
+//! knee would straighten), before the sequence is complete.
+//!
+//! Timed: `nmpc/<backend>/<Np>x<Nc>` replays those ticks through one
+//! `NmpcController` with that backend and horizon: each iteration is one
+//! `NmpcController::control` call on the next recorded tick, which is what
+//! the closed loop does per tick (build the OCP from the reference, shift and
+//! relabel the previous iterate, solve, clip). The controller, its iterate
+//! and the backend workspace carry over from tick to tick. Tick 0 only primes
+//! the warm start and is never timed; at the end of the sequence a new
+//! controller is built and primed (untimed) and the replay starts again. At
+//! setup, the replayed OCPs at 20x10 are checked to be the closed loop's own.
+//! Backends:
+//!
+//! - `sqp_converged`: the scenario's settings (converged mode, `max_iter` 10);
+//! - `sqp_rti`: the same, one real-time iteration per tick, whole tick timed
+//!   (linearization + QP + update);
+//! - `sqp_rti_feedback`: as the closed loop runs RTI: after each tick the
+//!   controller prepares the next one from the predicted state
+//!   (`NmpcController::prepare`, untimed); the timed `control` call is the
+//!   feedback phase only (measured state → torque);
+//! - `slsqp`: NLopt SLSQP, default settings (only with `--features slsqp`).
+//!
+//! Layers (20x10, one mid-sequence OCP at its converged solution):
+//! `nmpc/linearize_horizon/20x10` linearizes all Np stages (RK4 with exact
+//! sensitivities, as one SQP iteration does); `nmpc/qp_solve/20x10` is the QP
+//! part of an RTI tick (QP assembly, clarabel update and solve) as timed by
+//! the backend's own `PhaseTimes::qp`, summed over the replayed ticks
+//! (clarabel is private to nmpc-core, so this is how it is isolated).
+//!
+//! Before timing, the setup replays the sequence once per backend and prints
+//! per-tick statistics to stderr: status counts, the per-tick solve-time
+//! distribution, and the relative cost difference to `sqp_converged` (costs
+//! of the torques by a fresh rollout: the "same cost" check of sqp vs slsqp).
+
+use biped_model::{BipedModel, Phase};
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode};
+use nmpc_core::prediction::{join, PredictionWorkspace};
+use nmpc_core::{
+    BackendSettings, Iterate, NmpcController, NmpcSettings, Ocp, SqpMode, SqpSettings,
+    StageLinearization, Vec10,
+};
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+use traj_gen::Reference;
+use walker_sim::{ReferenceAdapter, RunOptions, Scenario, Simulation};
+
+const PAPER: &str = include_str!("../../scenarios/paper.ron");
+/// First timed tick [s] (tick 0, the primer, is one control period earlier).
+const T_START: f64 = 0.3;
+/// Timed ticks per sequence (plus one priming tick).
+const TICKS: usize = 100;
+const HORIZONS: [(usize, usize); 3] = [(10, 5), (20, 10), (40, 20)];
+
+/// The inputs of one control tick.
+struct Tick {
+    t: f64,
+    step: usize,
+    phase: Phase,
+    x0: Vec10,
+    reference: Reference,
+}
+
+/// A recorded closed-loop sequence at one horizon.
+struct Recording {
+    model: BipedModel,
+    settings: NmpcSettings,
+    control_period: f64,
+    ticks: Vec<Tick>,
+    /// The closed-loop controller's OCP of each tick, when it still held it
+    /// after the tick (it does unless it prepared the next one).
+    ocps: Vec<Option<Ocp>>,
+}
+
+fn record() -> Recording {
+    let sc = Scenario::from_ron(PAPER, "scenarios/paper.ron").expect("paper scenario");
+    let opts = RunOptions::default();
+    let tc = sc.simulation.control_period;
+    let mut sim = Simulation::new(&sc, &opts).expect("simulation");
+    while sim.plant().state().t < T_START - tc - 1e-9 {
+        sim.step();
+        assert!(!sim.finished(), "the run ended before {T_START} s");
+    }
+    let mut ticks = Vec::new();
+    let mut ocps = Vec::new();
+    for _ in 0..=TICKS {
+        let st = *sim.plant().state();
+        ticks.push(Tick {
+            t: st.t,
+            step: st.step,
+            phase: st.phase,
+            x0: join(&st.theta, &st.thetadot),
+            reference: sim.reference().clone(),
+        });
+        sim.step();
+        assert!(!sim.finished(), "the run ended during the recording");
+        let o = sim.controller().ocp();
+        ocps.push((o.t0 == st.t).then(|| o.clone()));
+    }
+    Recording {
+        model: BipedModel::new(sc.model).expect("model"),
+        settings: sim.scenario().controller.clone(),
+        control_period: tc,
+        ticks,
+        ocps,
+    }
+}
+
+/// A benchmarked backend: name, settings, whether the next tick is prepared.
+type Variant = (&'static str, BackendSettings, bool);
+
+fn variants(rec: &Recording) -> Vec<Variant> {
+    let conv = match &rec.settings.solver {
+        BackendSettings::Sqp(s) => s.clone(),
+        _ => SqpSettings::default(),
+    };
+    let rti = SqpSettings {
+        mode: SqpMode::RealTimeIteration,
+        rti_steps: 1,
+        ..conv.clone()
+    };
+    #[allow(unused_mut)]
+    let mut v = vec![
+        ("sqp_converged", BackendSettings::Sqp(conv), false),
+        ("sqp_rti", BackendSettings::Sqp(rti.clone()), false),
+        ("sqp_rti_feedback", BackendSettings::Sqp(rti), true),
+    ];
+    #[cfg(feature = "slsqp")]
+    v.push((
+        "slsqp",
+        BackendSettings::Slsqp(nmpc_core::SlsqpSettings::default()),
+        false,
+    ));
+    v
+}
+
+/// A controller replaying a recording, primed with tick 0.
+struct Replay<'a> {
+    rec: &'a Recording,
+    settings: NmpcSettings,
+    prepare: bool,
+    ctrl: NmpcController,
+    next: usize,
+}
+
+impl<'a> Replay<'a> {
+    fn new(
+        rec: &'a Recording,
+        (np, nc): (usize, usize),
+        backend: &BackendSettings,
+        prepare: bool,
+    ) -> Self {
+        let mut settings = rec.settings.clone();
+        settings.solver = backend.clone();
+        settings.horizon.np = np;
+        settings.horizon.nc = nc;
+        Self::with_settings(rec, settings, prepare)
+    }
+
+    fn with_settings(rec: &'a Recording, settings: NmpcSettings, prepare: bool) -> Self {
+        let ctrl = NmpcController::new(rec.model.clone(), settings.clone()).expect("controller");
+        let mut r = Self {
+            rec,
+            settings,
+            prepare,
+            ctrl,
+            next: 0,
+        };
+        r.tick();
+        r
+    }
+
+    /// Run the next tick; returns its output and the time of the `control` call.
+    fn tick(&mut self) -> (nmpc_core::ControlOutput, Duration) {
+        if self.next > TICKS {
+            *self = Self::with_settings(self.rec, self.settings.clone(), self.prepare);
+        }
+        let k = self.next;
+        let tk = &self.rec.ticks[k];
+        let adapter = ReferenceAdapter(&tk.reference);
+        let start = Instant::now();
+        let out = self.ctrl.control(
+            black_box(tk.t),
+            tk.step,
+            tk.phase,
+            black_box(&tk.x0),
+            &adapter,
+        );
+        let elapsed = start.elapsed();
+        if self.prepare {
+            // as the closed loop: prepare the next tick from the prediction
+            let tc = self.rec.control_period;
+            if let Some(xp) = self.ctrl.predicted_state(tc) {
+                self.ctrl
+                    .prepare(tk.t + tc, tk.step, tk.phase, &xp, &adapter);
+            }
+        }
+        self.next = k + 1;
+        (out, elapsed)
+    }
+}
+
+fn percentile(v: &[f64], p: f64) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    s[((s.len() - 1) as f64 * p).round() as usize]
+}
+
+/// One untimed replay per backend: faithfulness check and per-tick statistics.
+fn report_sequence(rec: &Recording, np: usize, nc: usize) {
+    let mut reference: Vec<(f64, &'static str)> = Vec::new();
+    for (name, b, prep) in variants(rec) {
+        let mut r = Replay::new(rec, (np, nc), &b, prep);
+        let same_horizon = (np, nc) == (rec.settings.horizon.np, rec.settings.horizon.nc);
+        let mut times = Vec::new();
+        let mut costs = Vec::new();
+        let mut status_of = Vec::new();
+        let mut problems = Vec::new();
+        let mut statuses = std::collections::BTreeMap::<&str, usize>::new();
+        let mut ws = PredictionWorkspace::new(&rec.model);
+        let mut xs = vec![Vec10::zeros(); np];
+        let mut checked = 0;
+        for k in 1..=TICKS {
+            let (out, dt) = r.tick();
+            let c = &r.ctrl;
+            if name == "sqp_converged" && same_horizon {
+                if let Some(o) = &rec.ocps[k] {
+                    assert!(
+                        c.ocp().to_instance(None) == o.to_instance(None),
+                        "the replay of tick {k} built another OCP than the closed loop"
+                    );
+                    checked += 1;
+                }
+            }
+            *statuses.entry(out.status.as_str()).or_default() += 1;
+            status_of.push(out.status.as_str());
+            problems.push(c.ocp().clone());
+            times.push(dt.as_secs_f64() * 1e3);
+            // cost of the torques by a fresh rollout (comparable across backends)
+            let ocp = c.ocp();
+            let u = &c.iterate().u;
+            ocp.rollout(&mut ws, u, &mut xs).expect("rollout");
+            costs.push(ocp.cost(u, &xs));
+        }
+        let note = if name == "sqp_converged" {
+            reference = costs
+                .iter()
+                .copied()
+                .zip(status_of.iter().copied())
+                .collect();
+            if same_horizon {
+                format!("; {checked} ticks checked equal to the closed loop's OCP")
+            } else {
+                String::new()
+            }
+        } else {
+            let rel: Vec<f64> = costs
+                .iter()
+                .zip(&reference)
+                .map(|(a, b)| (a - b.0) / b.0.abs())
+                .collect();
+            if name == "slsqp" {
+                // the converged backends must agree: list every tick where they do not
+                for (k, r) in rel.iter().enumerate().filter(|(_, r)| r.abs() > 1e-4) {
+                    let o = &problems[k];
+                    eprintln!(
+                        "  disagreement at tick {} (t = {:.6} s, step {}): sqp_converged {} cost {:.6e}, slsqp {} cost {:.6e} (rel {r:+.2e}); reproduce: cargo xtask ocp --at {:.6} --horizon {np},{nc}",
+                        k + 1,
+                        o.t0,
+                        rec.ticks[k + 1].step,
+                        reference[k].1,
+                        reference[k].0,
+                        status_of[k],
+                        costs[k],
+                        o.t0 - 5e-7
+                    );
+                }
+            }
+            format!(
+                "; cost vs sqp_converged: median {:+.2e}, max |rel| {:.2e}",
+                percentile(&rel, 0.5),
+                rel.iter().fold(0.0f64, |m, v| m.max(v.abs()))
+            )
+        };
+        eprintln!(
+            "nmpc {np}x{nc} {name}: per-tick control [ms] p50 {:.3} p95 {:.3} max {:.3} mean {:.3}; statuses {statuses:?}{note}",
+            percentile(&times, 0.5),
+            percentile(&times, 0.95),
+            times.iter().fold(0.0f64, |m, v| m.max(*v)),
+            times.iter().sum::<f64>() / times.len() as f64,
+        );
+    }
+}
+
+fn bench_ticks(c: &mut Criterion) {
+    let rec = record();
+    let mut group = c.benchmark_group("nmpc");
+    group.sampling_mode(SamplingMode::Flat);
+    for (np, nc) in HORIZONS {
+        report_sequence(&rec, np, nc);
+        for (name, b, prep) in variants(&rec) {
+            group.sample_size(if name == "slsqp" && np >= 40 { 10 } else { 20 });
+            let mut replay = Replay::new(&rec, (np, nc), &b, prep);
+            group.bench_function(BenchmarkId::new(name, format!("{np}x{nc}")), |bch| {
+                bch.iter_custom(|iters| {
+                    let mut total = Duration::ZERO;
+                    for _ in 0..iters {
+                        let (out, dt) = replay.tick();
+                        total += dt;
+                        black_box(out);
+                    }
+                    total
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+fn bench_layers(c: &mut Criterion) {
+    let (np, nc) = (20, 10);
+    let rec = record();
+    let ocps = replayed_ocps(&rec, (np, nc));
+    // a mid-sequence OCP at its converged solution
+    let ocp = &ocps[TICKS / 2];
+    assert_eq!((ocp.np(), ocp.nc()), (np, nc));
+    let mut backend = rec.settings.solver.build().expect("backend");
+    let mut it = Iterate::default();
+    let r = backend.solve(ocp, &mut it).expect("solve");
+    assert!(r.status.is_usable(), "{r:?}");
+    let mut ws = PredictionWorkspace::new(&ocp.model);
+    let mut lin = vec![StageLinearization::default(); np];
+    let mut group = c.benchmark_group("nmpc");
+    group.bench_function(
+        BenchmarkId::new("linearize_horizon", format!("{np}x{nc}")),
+        |b| {
+            b.iter(|| {
+                let mut xprev = black_box(ocp.x0);
+                for j in 0..np {
+                    ocp.linearize_stage(&mut ws, j, &xprev, &it.u[ocp.input_index(j)], &mut lin[j])
+                        .expect("linearize");
+                    xprev = it.x[j];
+                }
+                black_box(&lin);
+            })
+        },
+    );
+    // the QP part of real-time iterations over the replayed ticks, by the backend's own timer
+    let rti = variants(&rec)
+        .into_iter()
+        .find(|v| v.0 == "sqp_rti")
+        .expect("sqp_rti")
+        .1;
+    let mut replay = Replay::new(&rec, (np, nc), &rti, false);
+    group.sample_size(20);
+    group.sampling_mode(SamplingMode::Flat);
+    group.bench_function(BenchmarkId::new("qp_solve", format!("{np}x{nc}")), |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                let (out, _) = replay.tick();
+                let qp = out.report.map(|r| r.times.qp).unwrap_or(0.0);
+                total += Duration::from_secs_f64(qp);
+            }
+            total
+        })
+    });
+    group.finish();
+}
+
+/// The OCPs of a replay of the recording (converged sqp).
+fn replayed_ocps(rec: &Recording, horizon: (usize, usize)) -> Vec<Ocp> {
+    let (_, b, _) = variants(rec).swap_remove(0);
+    let mut r = Replay::new(rec, horizon, &b, false);
+    (1..=TICKS)
+        .map(|_| {
+            r.tick();
+            r.ctrl.ocp().clone()
+        })
+        .collect()
+}
+
+criterion_group!(benches, bench_ticks, bench_layers);
+criterion_main!(benches);

@@ -1,0 +1,546 @@
+//! `cargo xtask sweep`: every combination of scenario × backend × observer ×
+//! horizon through the closed loop, in parallel (rayon), deterministic
+//! whatever the thread count; `sweep-merge` joins shard outputs.
+
+use crate::output::RunMeta;
+use crate::walk_cmd::{backend_by_name, load_scenario, on_off};
+use crate::CmdError;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use walker_sim::{RunOptions, Simulation};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario files: comma-separated paths or glob patterns (`*` in the file name).
+    #[arg(long, default_value = "scenarios/paper.ron")]
+    scenarios: String,
+    /// Backends (comma-separated): sqp, sqp-rti, riccati, riccati-rti, slsqp.
+    #[arg(long, default_value = "sqp,riccati,riccati-rti,slsqp")]
+    backends: String,
+    /// Observer feedback (comma-separated on/off).
+    #[arg(long, default_value = "on,off")]
+    ndo: String,
+    /// Horizons NpxNc (comma-separated).
+    #[arg(long, default_value = "10x5,20x10,40x20")]
+    horizons: String,
+    /// Smoke-test size: 1 step per run, horizons 10x5 and 20x10 (under two minutes).
+    #[arg(long)]
+    quick: bool,
+    /// Run only the K-th of N deterministic slices of the combinations (`K/N`, 1-based).
+    #[arg(long)]
+    shard: Option<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Output folder.
+    #[arg(long, default_value = "out/sweep")]
+    out: PathBuf,
+}
+
+#[derive(clap::Args)]
+pub struct MergeArgs {
+    /// Shard output folders (each with a sweep.json).
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Output folder of the merged sweep.
+    #[arg(long, default_value = "out/sweep")]
+    out: PathBuf,
+}
+
+/// One combination.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Combo {
+    /// Position in the full (unsharded) list.
+    pub index: usize,
+    /// Scenario file.
+    pub scenario: String,
+    /// Backend name as given.
+    pub backend: String,
+    /// Observer feedback.
+    pub ndo: bool,
+    /// Np.
+    pub np: usize,
+    /// Nc.
+    pub nc: usize,
+}
+
+/// One row of the sweep table.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Row {
+    #[serde(flatten)]
+    pub combo: Combo,
+    pub status: String,
+    pub steps: usize,
+    #[serde(deserialize_with = "de_f64")]
+    pub rms_deg: f64,
+    #[serde(deserialize_with = "de_f64")]
+    pub max_deg: f64,
+    #[serde(deserialize_with = "de_f64")]
+    pub peak_torque_nm: f64,
+    pub saturation_count: usize,
+    #[serde(deserialize_with = "de_f64")]
+    pub solve_p50_ms: f64,
+    #[serde(deserialize_with = "de_f64")]
+    pub solve_p95_ms: f64,
+    #[serde(deserialize_with = "de_f64")]
+    pub solve_max_ms: f64,
+    #[serde(deserialize_with = "de_f64")]
+    pub prep_p50_ms: f64,
+    #[serde(deserialize_with = "de_f64")]
+    pub tick_p50_ms: f64,
+    #[serde(deserialize_with = "de_f64")]
+    pub tick_p95_ms: f64,
+    pub solver_failures: usize,
+    #[serde(deserialize_with = "de_f64")]
+    pub real_time_factor: f64,
+    pub ndo_rms_error_nm: Option<f64>,
+    pub contact_violations: usize,
+    #[serde(deserialize_with = "de_f64")]
+    pub mean_iterations: f64,
+    #[serde(deserialize_with = "de_f64")]
+    pub wall_s: f64,
+    pub note: String,
+}
+
+/// JSON has no NaN: serde_json writes `null`; read it back as NaN.
+fn de_f64<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct SweepFile {
+    schema: String,
+    meta: serde_json::Value,
+    shard: Option<String>,
+    total_combinations: usize,
+    rows: Vec<Row>,
+}
+
+fn expand_scenarios(spec: &str) -> Result<Vec<String>, CmdError> {
+    let mut out = Vec::new();
+    for part in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        if part.contains('*') {
+            let p = Path::new(part);
+            let dir = p
+                .parent()
+                .filter(|d| !d.as_os_str().is_empty())
+                .unwrap_or(Path::new("."));
+            let pat = p.file_name().and_then(|f| f.to_str()).unwrap_or("");
+            let (pre, post) = pat.split_once('*').unwrap_or((pat, ""));
+            let mut found: Vec<String> = std::fs::read_dir(dir)
+                .map_err(|e| {
+                    CmdError::usage(format!("--scenarios: cannot read {}: {e}", dir.display()))
+                })?
+                .filter_map(|e| e.ok())
+                .filter_map(|e| e.file_name().to_str().map(String::from))
+                .filter(|n| {
+                    n.starts_with(pre) && n.ends_with(post) && n.len() >= pre.len() + post.len()
+                })
+                .map(|n| dir.join(n).display().to_string())
+                .collect();
+            found.sort();
+            if found.is_empty() {
+                return Err(CmdError::usage(format!(
+                    "--scenarios: `{part}` matches no file"
+                )));
+            }
+            out.extend(found);
+        } else {
+            out.push(part.to_string());
+        }
+    }
+    if out.is_empty() {
+        return Err(CmdError::usage("--scenarios: no scenario given"));
+    }
+    Ok(out)
+}
+
+fn parse_horizons(spec: &str) -> Result<Vec<(usize, usize)>, CmdError> {
+    spec.split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|h| {
+            let (a, b) = h.split_once('x').ok_or_else(|| {
+                CmdError::usage(format!("--horizons: `{h}` is not NpxNc (e.g. 20x10)"))
+            })?;
+            let np = a
+                .parse()
+                .map_err(|_| CmdError::usage(format!("--horizons: bad Np in `{h}`")))?;
+            let nc = b
+                .parse()
+                .map_err(|_| CmdError::usage(format!("--horizons: bad Nc in `{h}`")))?;
+            Ok((np, nc))
+        })
+        .collect()
+}
+
+/// Parse `K/N` (1-based).
+pub fn parse_shard(s: &str) -> Result<(usize, usize), CmdError> {
+    let (k, n) = s
+        .split_once('/')
+        .ok_or_else(|| CmdError::usage(format!("--shard: `{s}` is not K/N")))?;
+    let k: usize = k
+        .parse()
+        .map_err(|_| CmdError::usage(format!("--shard: bad K in `{s}`")))?;
+    let n: usize = n
+        .parse()
+        .map_err(|_| CmdError::usage(format!("--shard: bad N in `{s}`")))?;
+    if n == 0 || k == 0 || k > n {
+        return Err(CmdError::usage(format!(
+            "--shard: need 1 <= K <= N, got {k}/{n}"
+        )));
+    }
+    Ok((k, n))
+}
+
+fn run_combo(c: &Combo, quick: bool) -> Row {
+    let t0 = std::time::Instant::now();
+    let mut row = Row {
+        combo: c.clone(),
+        status: "error".into(),
+        steps: 0,
+        rms_deg: f64::NAN,
+        max_deg: f64::NAN,
+        peak_torque_nm: f64::NAN,
+        saturation_count: 0,
+        solve_p50_ms: f64::NAN,
+        solve_p95_ms: f64::NAN,
+        solve_max_ms: f64::NAN,
+        prep_p50_ms: f64::NAN,
+        tick_p50_ms: f64::NAN,
+        tick_p95_ms: f64::NAN,
+        solver_failures: 0,
+        real_time_factor: f64::NAN,
+        ndo_rms_error_nm: None,
+        contact_violations: 0,
+        mean_iterations: f64::NAN,
+        wall_s: 0.0,
+        note: String::new(),
+    };
+    let mut scenario = match load_scenario(Path::new(&c.scenario)) {
+        Ok(s) => s,
+        Err(e) => {
+            row.note = e.msg;
+            return row;
+        }
+    };
+    if quick {
+        scenario.gait.steps = scenario.gait.steps.min(1);
+    }
+    let backend = match backend_by_name(&c.backend) {
+        Ok(b) => b,
+        Err(e) => {
+            row.note = e.msg;
+            return row;
+        }
+    };
+    // keep the scenario's solver settings when it already uses that backend family
+    let same = scenario.controller.solver.name() == backend.name() && !c.backend.ends_with("-rti");
+    let opts = RunOptions {
+        backend: if same { None } else { Some(backend) },
+        ndo: Some(c.ndo),
+        horizon: Some((c.np, c.nc)),
+    };
+    let sim = match Simulation::new(&scenario, &opts) {
+        Ok(s) => s,
+        Err(e) => {
+            let msg = e.to_string();
+            row.status = if msg.contains("is not built") {
+                "not_built".into()
+            } else {
+                "error".into()
+            };
+            row.note = msg;
+            return row;
+        }
+    };
+    let r = sim.run(|_, _| {});
+    let s = &r.summary;
+    row.status = s.status.clone();
+    row.steps = s.steps_completed;
+    row.rms_deg = s.rms_tracking_error_deg_all;
+    row.max_deg = s.max_tracking_error_deg;
+    row.peak_torque_nm = s.peak_torque_nm.iter().copied().fold(0.0, f64::max);
+    row.saturation_count = s.torque_saturation_count;
+    row.solve_p50_ms = s.solve_time_ms.p50;
+    row.solve_p95_ms = s.solve_time_ms.p95;
+    row.solve_max_ms = s.solve_time_ms.max;
+    row.prep_p50_ms = s.preparation_time_ms.p50;
+    row.tick_p50_ms = s.tick_time_ms.p50;
+    row.tick_p95_ms = s.tick_time_ms.p95;
+    row.solver_failures = s.solver_failures;
+    row.real_time_factor = s.real_time_factor;
+    row.ndo_rms_error_nm = s.disturbance_estimate_rms_error_nm;
+    row.contact_violations = s.contact_violations;
+    row.mean_iterations = s.mean_iterations;
+    row.note = s.fall_reason.clone().unwrap_or_default();
+    row.wall_s = t0.elapsed().as_secs_f64();
+    row
+}
+
+const CSV_HEADER: &str = "index,scenario,backend,ndo,np,nc,status,steps,rms_deg,max_deg,peak_torque_nm,saturation_count,solve_p50_ms,solve_p95_ms,solve_max_ms,prep_p50_ms,tick_p50_ms,tick_p95_ms,solver_failures,real_time_factor,ndo_rms_error_nm,contact_violations,mean_iterations,wall_s,note";
+
+fn f(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.6}")
+    } else {
+        String::new()
+    }
+}
+
+fn write_outputs(dir: &Path, file: &SweepFile) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    std::fs::write(
+        dir.join("sweep.json"),
+        serde_json::to_string_pretty(file)? + "\n",
+    )?;
+    let mut csv = std::io::BufWriter::new(std::fs::File::create(dir.join("sweep.csv"))?);
+    writeln!(csv, "{CSV_HEADER}")?;
+    for r in &file.rows {
+        let c = &r.combo;
+        writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"",
+            c.index,
+            c.scenario,
+            c.backend,
+            c.ndo,
+            c.np,
+            c.nc,
+            r.status,
+            r.steps,
+            f(r.rms_deg),
+            f(r.max_deg),
+            f(r.peak_torque_nm),
+            r.saturation_count,
+            f(r.solve_p50_ms),
+            f(r.solve_p95_ms),
+            f(r.solve_max_ms),
+            f(r.prep_p50_ms),
+            f(r.tick_p50_ms),
+            f(r.tick_p95_ms),
+            r.solver_failures,
+            f(r.real_time_factor),
+            r.ndo_rms_error_nm.map(f).unwrap_or_default(),
+            r.contact_violations,
+            f(r.mean_iterations),
+            f(r.wall_s),
+            r.note.replace('"', "'")
+        )?;
+    }
+    csv.flush()?;
+    std::fs::write(dir.join("sweep.md"), markdown(file))?;
+    crate::sweep_plot::sweep_plot(&dir.join("sweep_time_vs_error.svg"), &file.rows)
+        .map_err(|e| std::io::Error::other(e.to_string()))?;
+    Ok(())
+}
+
+fn markdown(file: &SweepFile) -> String {
+    let mut s = String::new();
+    s.push_str("| scenario | backend | ndo | Np×Nc | status | steps | RMS [deg] | max [deg] | peak τ [N m] | sat. | solve p50 / p95 / max [ms] | prep p50 [ms] | tick p50 / p95 [ms] | fail | RTF |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for r in &file.rows {
+        let c = &r.combo;
+        let name = Path::new(&c.scenario)
+            .file_stem()
+            .and_then(|x| x.to_str())
+            .unwrap_or(&c.scenario);
+        s.push_str(&format!(
+            "| {name} | {} | {} | {}×{} | {} | {} | {:.3} | {:.3} | {:.1} | {} | {:.3} / {:.3} / {:.3} | {:.3} | {:.3} / {:.3} | {} | {:.1} |\n",
+            c.backend,
+            if c.ndo { "on" } else { "off" },
+            c.np,
+            c.nc,
+            r.status,
+            r.steps,
+            r.rms_deg,
+            r.max_deg,
+            r.peak_torque_nm,
+            r.saturation_count,
+            r.solve_p50_ms,
+            r.solve_p95_ms,
+            r.solve_max_ms,
+            r.prep_p50_ms,
+            r.tick_p50_ms,
+            r.tick_p95_ms,
+            r.solver_failures,
+            r.real_time_factor
+        ));
+    }
+    // speed ratio of the fastest backend over slsqp at equal settings
+    let mut ratios = String::new();
+    for r in file
+        .rows
+        .iter()
+        .filter(|r| r.combo.backend == "slsqp" && r.tick_p50_ms.is_finite())
+    {
+        let same = |o: &&Row| {
+            o.combo.scenario == r.combo.scenario
+                && o.combo.ndo == r.combo.ndo
+                && o.combo.np == r.combo.np
+                && o.combo.nc == r.combo.nc
+                && o.combo.backend != "slsqp"
+                && o.tick_p50_ms.is_finite()
+        };
+        if let Some(best) = file
+            .rows
+            .iter()
+            .filter(same)
+            .min_by(|a, b| a.tick_p50_ms.total_cmp(&b.tick_p50_ms))
+        {
+            ratios.push_str(&format!(
+                "| {} | {} | {}×{} | {} | {:.3} ms | {:.3} ms | **{:.0}×** | {:.3} vs {:.3} |\n",
+                Path::new(&r.combo.scenario)
+                    .file_stem()
+                    .and_then(|x| x.to_str())
+                    .unwrap_or(""),
+                if r.combo.ndo { "on" } else { "off" },
+                r.combo.np,
+                r.combo.nc,
+                best.combo.backend,
+                best.tick_p50_ms,
+                r.tick_p50_ms,
+                r.tick_p50_ms / best.tick_p50_ms,
+                best.rms_deg,
+                r.rms_deg
+            ));
+        }
+    }
+    if !ratios.is_empty() {
+        s.push_str("\nSpeed of the fastest backend over `slsqp` (median compute time per tick, preparation + feedback, same run):\n\n");
+        s.push_str("| scenario | ndo | Np×Nc | fastest | its p50 | slsqp p50 | ratio | RMS [deg] fastest vs slsqp |\n|---|---|---|---|---|---|---|---|\n");
+        s.push_str(&ratios);
+    }
+    s
+}
+
+fn meta_json() -> serde_json::Value {
+    serde_json::to_value(RunMeta::collect(0.0)).unwrap_or(serde_json::Value::Null)
+}
+
+pub fn run(args: Args) -> Result<(), CmdError> {
+    let scenarios = expand_scenarios(&args.scenarios)?;
+    let backends: Vec<String> = args
+        .backends
+        .split(',')
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .collect();
+    for b in &backends {
+        backend_by_name(b)?;
+    }
+    let ndos: Vec<bool> = args
+        .ndo
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|v| on_off("--ndo", v))
+        .collect::<Result<_, _>>()?;
+    let horizons = if args.quick && args.horizons == "10x5,20x10,40x20" {
+        vec![(10, 5), (20, 10)]
+    } else {
+        parse_horizons(&args.horizons)?
+    };
+    let mut combos = Vec::new();
+    for sc in &scenarios {
+        for b in &backends {
+            for &n in &ndos {
+                for &(np, nc) in &horizons {
+                    combos.push(Combo {
+                        index: combos.len(),
+                        scenario: sc.clone(),
+                        backend: b.clone(),
+                        ndo: n,
+                        np,
+                        nc,
+                    });
+                }
+            }
+        }
+    }
+    let total = combos.len();
+    if let Some(sh) = &args.shard {
+        let (k, n) = parse_shard(sh)?;
+        combos.retain(|c| c.index % n == k - 1);
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| CmdError::failed(format!("thread pool: {e}")))?;
+    let done = AtomicUsize::new(0);
+    let n = combos.len();
+    eprintln!(
+        "sweep: {n} runs (of {total} combinations) on {} threads",
+        pool.current_num_threads()
+    );
+    let quick = args.quick;
+    let rows: Vec<Row> = pool.install(|| {
+        combos
+            .par_iter()
+            .map(|c| {
+                let r = run_combo(c, quick);
+                let k = done.fetch_add(1, Ordering::SeqCst) + 1;
+                eprintln!(
+                    "[{k:>3}/{n}] {} {} ndo={} {}x{}: {} (RMS {:.3} deg, p50 {:.3} ms)",
+                    c.scenario, c.backend, c.ndo, c.np, c.nc, r.status, r.rms_deg, r.solve_p50_ms
+                );
+                r
+            })
+            .collect()
+    });
+    let file = SweepFile {
+        schema: "biped-nmpc/sweep/1".into(),
+        meta: meta_json(),
+        shard: args.shard.clone(),
+        total_combinations: total,
+        rows,
+    };
+    write_outputs(&args.out, &file)
+        .map_err(|e| CmdError::failed(format!("writing {}: {e}", args.out.display())))?;
+    print!("{}", markdown(&file));
+    println!("outputs: {}", args.out.display());
+    Ok(())
+}
+
+pub fn merge(args: MergeArgs) -> Result<(), CmdError> {
+    let mut rows: Vec<Row> = Vec::new();
+    let mut total = 0;
+    let mut meta = serde_json::Value::Null;
+    for d in &args.dirs {
+        let p = d.join("sweep.json");
+        let text = std::fs::read_to_string(&p)
+            .map_err(|e| CmdError::usage(format!("cannot read {}: {e}", p.display())))?;
+        let f: SweepFile = serde_json::from_str(&text)
+            .map_err(|e| CmdError::usage(format!("{}: not a sweep.json: {e}", p.display())))?;
+        if total != 0 && f.total_combinations != total {
+            return Err(CmdError::usage(format!(
+                "{}: shards of different sweeps ({} vs {total} combinations)",
+                p.display(),
+                f.total_combinations
+            )));
+        }
+        total = f.total_combinations;
+        meta = f.meta;
+        rows.extend(f.rows);
+    }
+    rows.sort_by_key(|r| r.combo.index);
+    rows.dedup_by_key(|r| r.combo.index);
+    let file = SweepFile {
+        schema: "biped-nmpc/sweep/1".into(),
+        meta,
+        shard: None,
+        total_combinations: total,
+        rows,
+    };
+    write_outputs(&args.out, &file)
+        .map_err(|e| CmdError::failed(format!("writing {}: {e}", args.out.display())))?;
+    println!(
+        "merged {} rows of {total} combinations into {}",
+        file.rows.len(),
+        args.out.display()
+    );
+    Ok(())
+}
