@@ -88,6 +88,7 @@ pub struct PlantOutputs {
 }
 
 /// The simulated robot.
+#[derive(Debug, Clone)]
 pub struct Plant {
     model: BipedModel,
     data: BipedData,

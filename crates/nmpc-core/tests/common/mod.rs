@@ -90,12 +90,9 @@ pub fn across_touchdown(np: usize, nc: usize, k: usize) -> Ocp {
             ocp.stages[j].phase = Phase::Dsp;
             ocp.stages[j].impact_at_start = j == k;
         }
-        // the node at the end of stage j is pre-impact only if the impact is at j+1
-        ocp.stages[j].theta_ref = if j + 1 >= k && j + 1 != k || j >= k {
-            th_new
-        } else {
-            th
-        };
+        // the node at the end of stage j is in the new labels once the
+        // impact (at the start of stage k) has happened; node k itself is pre-impact
+        ocp.stages[j].theta_ref = if j >= k { th_new } else { th };
         if j < nc && j >= k {
             ocp.tau_ref[j] = tau_dsp;
         }
