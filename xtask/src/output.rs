@@ -196,6 +196,21 @@ pub fn write_run(dir: &Path, r: &RunResult, meta: &RunMeta) -> std::io::Result<(
         dir.join("run.json"),
         serde_json::to_string_pretty(&run)? + "\n",
     )?;
+    // failed ticks: their exact problems, replayable with `cargo xtask solve --ocp`
+    let fdir = dir.join("failures");
+    if fdir.exists() {
+        std::fs::remove_dir_all(&fdir)?;
+    }
+    if !r.failures.is_empty() {
+        std::fs::create_dir_all(&fdir)?;
+        for (k, f) in r.failures.iter().enumerate() {
+            let name = format!("tick_{k:03}_t{:.3}_{}.json", f.t, f.status);
+            std::fs::write(
+                fdir.join(name),
+                serde_json::to_string_pretty(&f.instance)? + "\n",
+            )?;
+        }
+    }
     Ok(())
 }
 

@@ -10,11 +10,20 @@
 //! cargo xtask ocp --at 0      --out $F/tick_0000_dsp_start.json              # first tick, DSP → SSP in the horizon
 //! cargo xtask ocp --at 0.5    --out $F/tick_0500_ssp_mid.json                # single support, mid-step
 //! cargo xtask ocp --at 0.9    --out $F/tick_0900_touchdown_in_horizon.json   # impact_at_start at stage 8
+//! cargo xtask ocp --at 0.98   --out $F/tick_0980_touchdown_due.json          # planned touchdown due, not yet happened
 //! cargo xtask ocp --at 1.0177 --out $F/tick_1018_after_impact.json           # event-triggered tick at the touchdown
 //! cargo xtask ocp --at 1.1    --out $F/tick_1108_dsp_liftoff_in_horizon.json # DSP, lift-off at stage 15
 //! jq '.limits.tau_min[1] = -28.0' $F/tick_0500_ssp_mid.json > $F/tick_0500_tau_limit.json
 //! cargo xtask ocp --at 0.05 --out /tmp/k.json && jq '.limits.q_min[4] = 0.215' /tmp/k.json > $F/tick_0050_knee_limit.json
 //! ```
+//!
+//! At t = 0.98 s the planned touchdown is due but the foot lands 38 ms late:
+//! a due touchdown is not predicted (the reference pushes the swing foot
+//! down), so the horizon is all single support in the old labels while the
+//! previous tick's plan was relabelled for the new step. It is the hardest
+//! tick found: the closed-loop controller (warm, `max_iter` 10) stops there at
+//! `max_iterations` with cost 0.132; from a cold start the default settings
+//! converge in 9 iterations to 0.0528, and SLSQP agrees.
 //!
 //! No limit is active anywhere in the paper run (the smallest margin is
 //! 0.155 rad, swing knee, t ≈ 0.09 s), so the last two fixtures have a
@@ -33,12 +42,13 @@ use biped_model::{relative_angles, Phase};
 use nmpc_core::prediction::{split, PredictionWorkspace};
 use nmpc_core::*;
 
-const FIXTURES: [&str; 7] = [
+const FIXTURES: [&str; 8] = [
     "tick_0000_dsp_start",
     "tick_0050_knee_limit",
     "tick_0500_ssp_mid",
     "tick_0500_tau_limit",
     "tick_0900_touchdown_in_horizon",
+    "tick_0980_touchdown_due",
     "tick_1018_after_impact",
     "tick_1108_dsp_liftoff_in_horizon",
 ];
@@ -119,6 +129,9 @@ fn fixtures_are_the_ticks_they_claim_to_be() {
     let o = load("tick_0900_touchdown_in_horizon");
     assert_eq!(impacts(&o), vec![8]);
     assert!(phases(&o).starts_with("SSSSSSSS") && phases(&o).ends_with('D'));
+    let o = load("tick_0980_touchdown_due");
+    assert_eq!(phases(&o), "S".repeat(20));
+    assert!(impacts(&o).is_empty());
     let o = load("tick_1018_after_impact");
     assert_eq!(phases(&o), "D".repeat(20));
     let o = load("tick_1108_dsp_liftoff_in_horizon");

@@ -14,8 +14,14 @@ fn paper() -> Scenario {
 fn warm_start_needs_no_more_iterations_than_cold_on_a_steady_gait() {
     let mut sc = paper();
     sc.gait.steps = 1;
-    let settings = SqpSettings { max_iter: 30, ..SqpSettings::default() };
-    let opts = RunOptions { backend: Some(nmpc_core::BackendSettings::Sqp(settings.clone())), ..Default::default() };
+    let settings = SqpSettings {
+        max_iter: 30,
+        ..SqpSettings::default()
+    };
+    let opts = RunOptions {
+        backend: Some(nmpc_core::BackendSettings::Sqp(settings.clone())),
+        ..Default::default()
+    };
     let mut sim = Simulation::new(&sc, &opts).unwrap();
     let (mut warm_sum, mut cold_sum, mut n) = (0usize, 0usize, 0usize);
     while sim.plant().state().t < 0.9 {
@@ -29,7 +35,12 @@ fn warm_start_needs_no_more_iterations_than_cold_on_a_steady_gait() {
         let mut cold = SqpBackend::new(settings.clone());
         let mut it = Iterate::default();
         let r = cold.solve(&ocp, &mut it).unwrap();
-        assert_eq!(r.status, SolveStatus::Converged, "cold solve at t = {}", row.t);
+        assert_eq!(
+            r.status,
+            SolveStatus::Converged,
+            "cold solve at t = {}",
+            row.t
+        );
         assert_eq!(row.status, "converged", "warm solve at t = {}", row.t);
         warm_sum += row.iterations;
         cold_sum += r.iterations;
@@ -38,7 +49,10 @@ fn warm_start_needs_no_more_iterations_than_cold_on_a_steady_gait() {
     assert!(n >= 50, "too few ticks compared: {n}");
     // measured here: 161 warm vs 284 cold iterations over 70 ticks (2.3 vs 4.1 per tick)
     eprintln!("warm {warm_sum} vs cold {cold_sum} iterations over {n} ticks");
-    assert!(warm_sum <= cold_sum, "warm {warm_sum} vs cold {cold_sum} over {n} ticks");
+    assert!(
+        warm_sum <= cold_sum,
+        "warm {warm_sum} vs cold {cold_sum} over {n} ticks"
+    );
     let s = sim.finish().summary;
     assert!(s.mean_iterations_warm_cold[0].is_finite());
 }
@@ -70,7 +84,12 @@ fn a_failed_tick_does_not_stick_to_the_next_ones() {
         it.invalidate();
         b.reset();
         let r2 = b.solve(&ocp, &mut it).unwrap();
-        assert_eq!(r2.status, SolveStatus::Converged, "{} did not recover", b.name());
+        assert_eq!(
+            r2.status,
+            SolveStatus::Converged,
+            "{} did not recover",
+            b.name()
+        );
         assert!((r2.cost - r0.cost).abs() <= 1e-6 * r0.cost.abs().max(1.0));
     }
 }
