@@ -9,29 +9,42 @@ use walker_sim::{RunOptions, Scenario, Simulation};
 
 fn scenario() -> Scenario {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/paper.ron");
-    Scenario::from_ron(&std::fs::read_to_string(path).expect("paper.ron"), "paper.ron").expect("valid")
+    Scenario::from_ron(
+        &std::fs::read_to_string(path).expect("paper.ron"),
+        "paper.ron",
+    )
+    .expect("valid")
+}
+
+fn rti_riccati() -> RunOptions {
+    RunOptions {
+        backend: Some(nmpc_core::BackendSettings::Riccati(
+            nmpc_core::SqpSettings {
+                mode: nmpc_core::SqpMode::RealTimeIteration,
+                ..Default::default()
+            },
+        )),
+        ..RunOptions::default()
+    }
 }
 
 fn bench(c: &mut Criterion) {
     let sc = scenario();
     let mut g = c.benchmark_group("sim");
     // a simulation advanced into single support (t ≈ 0.5 s) and into double support (t ≈ 1.1 s)
-    for (name, t_at, backend) in [("ssp", 0.5, "riccati"), ("dsp", 1.1, "riccati")] {
-        let opts = RunOptions {
-            backend: Some(nmpc_core::BackendSettings::Riccati(nmpc_core::SqpSettings {
-                mode: nmpc_core::SqpMode::RealTimeIteration,
-                ..Default::default()
-            })),
-            ..RunOptions::default()
-        };
-        let _ = backend;
+    for (name, t_at) in [("ssp", 0.5), ("dsp", 1.1)] {
+        let opts = rti_riccati();
         let mut sim = Simulation::new(&sc, &opts).expect("sim");
         while sim.plant().state().t < t_at {
             sim.step();
         }
         let phase = sim.plant().state().phase;
         let liftoff = sim.reference().steps()[sim.plant().state().step].liftoff;
-        let liftoff = if phase == biped_model::Phase::Dsp { liftoff.max(sim.plant().state().t + 1.0) } else { liftoff };
+        let liftoff = if phase == biped_model::Phase::Dsp {
+            liftoff.max(sim.plant().state().t + 1.0)
+        } else {
+            liftoff
+        };
         let tau = Vec5::from(sim.rows().last().expect("rows").tau);
         g.bench_function(format!("plant_step_{name}"), |b| {
             b.iter_batched(
@@ -43,13 +56,7 @@ fn bench(c: &mut Criterion) {
     }
     // one control period of the closed loop (RTI riccati, NDO on): the
     // simulation runs on across iterations and restarts (untimed) at its end
-    let opts = RunOptions {
-        backend: Some(nmpc_core::BackendSettings::Riccati(nmpc_core::SqpSettings {
-            mode: nmpc_core::SqpMode::RealTimeIteration,
-            ..Default::default()
-        })),
-        ..RunOptions::default()
-    };
+    let opts = rti_riccati();
     let mut sim = Simulation::new(&sc, &opts).expect("sim");
     g.bench_function("control_period_riccati_rti", |b| {
         b.iter_custom(|iters| {

@@ -40,6 +40,24 @@ fn log_without_timing(path: &Path) -> Vec<Vec<String>> {
         .collect()
 }
 
+/// `xtask walk` quietly, without the companion run and the report; must succeed.
+fn walk(scenario: &Path, out: &Path) {
+    let o = xtask()
+        .args([
+            "walk",
+            "--quiet",
+            "--no-compare",
+            "--no-report",
+            "--scenario",
+        ])
+        .arg(scenario)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
 fn short_paper(dir: &Path, edit: impl Fn(String) -> String) -> PathBuf {
     let text = std::fs::read_to_string(root().join("scenarios/paper.ron")).unwrap();
     let text = edit(
@@ -56,24 +74,7 @@ fn a_run_repeated_from_its_run_json_is_identical() {
     let d = tmp("runjson");
     let sc = short_paper(&d, |s| s);
     let a = d.join("a");
-    let out = xtask()
-        .args([
-            "walk",
-            "--quiet",
-            "--no-compare",
-            "--no-report",
-            "--scenario",
-        ])
-        .arg(&sc)
-        .arg("--out")
-        .arg(&a)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    walk(&sc, &a);
     let b = d.join("b");
     let out = xtask()
         .args([
@@ -139,24 +140,7 @@ fn a_failed_tick_is_dumped_and_replays_to_the_same_result() {
     });
     assert!(std::fs::read_to_string(&sc).unwrap().contains(&tuple));
     let out_dir = d.join("w");
-    let out = xtask()
-        .args([
-            "walk",
-            "--quiet",
-            "--no-compare",
-            "--no-report",
-            "--scenario",
-        ])
-        .arg(&sc)
-        .arg("--out")
-        .arg(&out_dir)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    walk(&sc, &out_dir);
     let fdir = out_dir.join("failures");
     let mut files: Vec<PathBuf> = std::fs::read_dir(&fdir)
         .expect("failures/ written")
