@@ -33,7 +33,9 @@
 //! - `sqp_rti_feedback`: as the closed loop runs RTI: after each tick the
 //!   controller prepares the next one from the predicted state
 //!   (`NmpcController::prepare`, untimed); the timed `control` call is the
-//!   feedback phase only (measured state → torque);
+//!   feedback phase only (measured state → torque). Its solution quality is
+//!   not representative here: the replayed next state follows the recording
+//!   controller's torque, not the one this controller predicted with;
 //! - `slsqp`: NLopt SLSQP, default settings (only with `--features slsqp`).
 //!
 //! Layers (20x10, one mid-sequence OCP at its converged solution):
@@ -287,7 +289,7 @@ fn report_sequence(rec: &Recording, np: usize, nc: usize) {
                         reference[k].0,
                         status_of[k],
                         costs[k],
-                        o.t0 - 5e-7
+                        o.t0
                     );
                 }
             }

@@ -75,6 +75,9 @@ pub struct NmpcController {
     last_plan: Option<(usize, Vec<Vec5>, Vec<usize>)>,
     /// A real-time-iteration preparation made for (t, step, phase).
     pending: Option<(f64, usize, Phase, f64)>,
+    /// The iterate and label epochs as they were before a preparation
+    /// shifted them (restored when the preparation is not used).
+    backup: (Iterate, Vec<usize>, Vec<usize>),
 }
 
 impl NmpcController {
@@ -106,6 +109,7 @@ impl NmpcController {
             new_node_epochs: Vec::new(),
             last_plan: None,
             pending: None,
+            backup: (Iterate::default(), Vec::new(), Vec::new()),
         }
     }
 
@@ -277,6 +281,10 @@ impl NmpcController {
             return 0.0;
         }
         let t0 = std::time::Instant::now();
+        // keep what the shift below changes, in case the preparation is not used
+        self.backup.0.clone_from(&self.iterate);
+        self.backup.1.clone_from(&self.input_epochs);
+        self.backup.2.clone_from(&self.node_epochs);
         self.build_ocp(t_next, step, phase, x_pred, reference);
         let warm = self.warm_start();
         match self.backend.prepare(&self.ocp, &mut self.iterate) {
@@ -285,8 +293,18 @@ impl NmpcController {
                 self.pending = Some((t_next, step, phase, if warm { 1.0 } else { 0.0 }));
                 dt
             }
-            _ => 0.0,
+            _ => {
+                self.restore_backup();
+                0.0
+            }
         }
+    }
+
+    /// Undo the shift of a preparation that will not be used.
+    fn restore_backup(&mut self) {
+        self.iterate.clone_from(&self.backup.0);
+        self.input_epochs.clone_from(&self.backup.1);
+        self.node_epochs.clone_from(&self.backup.2);
     }
 
     /// The predicted state `dt_ahead` seconds from the last tick (the plan's
@@ -314,8 +332,10 @@ impl NmpcController {
                 Some(w > 0.5)
             }
             Some(_) => {
-                // the tick is not the one prepared for (a touchdown or lift-off came first)
+                // the tick is not the one prepared for (a touchdown or
+                // lift-off came first): undo the preparation's shift
                 self.backend.discard_preparation();
+                self.restore_backup();
                 None
             }
             None => None,

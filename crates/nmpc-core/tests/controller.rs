@@ -1,0 +1,98 @@
+//! The controller: safe torques, warm start across ticks, and an unused
+//! real-time-iteration preparation leaves no trace.
+
+mod common;
+
+use biped_model::{seed_initial_state, Phase, Vec5};
+use nmpc_core::prediction::join;
+use nmpc_core::*;
+
+/// Hold the seed posture, in single support, forever.
+struct Hold;
+
+impl HorizonReference for Hold {
+    fn point(&self, _step: usize, _t: f64) -> RefPoint {
+        let (th, _) = seed_initial_state();
+        RefPoint {
+            theta: th,
+            thetadot: Vec5::zeros(),
+            thetaddot: Vec5::zeros(),
+            phase: Phase::Ssp,
+        }
+    }
+    fn touchdown(&self, _step: usize) -> Option<f64> {
+        None
+    }
+}
+
+fn controller(mode: SqpMode) -> NmpcController {
+    let s = common::settings(
+        20,
+        10,
+        BackendSettings::Riccati(SqpSettings {
+            mode,
+            ..SqpSettings::default()
+        }),
+    );
+    NmpcController::new(common::model(), s).unwrap()
+}
+
+fn x0() -> Vec10 {
+    let (th, _) = seed_initial_state();
+    join(
+        &(th + Vec5::new(0.01, -0.02, 0.0, 0.01, 0.0)),
+        &Vec5::new(0.1, -0.1, 0.0, 0.2, 0.0),
+    )
+}
+
+#[test]
+fn an_unused_preparation_changes_nothing() {
+    let mut a = controller(SqpMode::RealTimeIteration);
+    let mut b = controller(SqpMode::RealTimeIteration);
+    let x = x0();
+    let oa = a.control(0.0, 0, Phase::Ssp, &x, &Hold);
+    let ob = b.control(0.0, 0, Phase::Ssp, &x, &Hold);
+    assert_eq!(oa.tau, ob.tau);
+    // a prepares the tick at 0.01 s, but the next tick comes in another phase
+    let xp = a.predicted_state(0.01).unwrap();
+    assert!(a.prepare(0.01, 0, Phase::Ssp, &xp, &Hold) > 0.0);
+    let x1 = xp + Vec10::repeat(1e-4);
+    let oa = a.control(0.01, 0, Phase::Dsp, &x1, &Hold);
+    let ob = b.control(0.01, 0, Phase::Dsp, &x1, &Hold);
+    assert_eq!(
+        oa.tau, ob.tau,
+        "the discarded preparation shifted the iterate twice"
+    );
+    assert_eq!(a.iterate().u, b.iterate().u);
+}
+
+#[test]
+fn a_used_preparation_gives_a_usable_tick_and_the_same_plan_at_the_predicted_state() {
+    let mut a = controller(SqpMode::RealTimeIteration);
+    let mut b = controller(SqpMode::RealTimeIteration);
+    let x = x0();
+    a.control(0.0, 0, Phase::Ssp, &x, &Hold);
+    b.control(0.0, 0, Phase::Ssp, &x, &Hold);
+    let xp = a.predicted_state(0.01).unwrap();
+    a.prepare(0.01, 0, Phase::Ssp, &xp, &Hold);
+    // measured state = predicted state: the feedback equals a plain RTI tick
+    let oa = a.control(0.01, 0, Phase::Ssp, &xp, &Hold);
+    let ob = b.control(0.01, 0, Phase::Ssp, &xp, &Hold);
+    assert!(oa.status.is_usable() && !oa.fallback);
+    assert!(oa.report.as_ref().unwrap().times.preparation > 0.0);
+    assert!((oa.tau - ob.tau).amax() < 1e-9, "{} vs {}", oa.tau, ob.tau);
+}
+
+#[test]
+fn the_torque_is_always_finite_and_within_the_limits() {
+    let mut c = controller(SqpMode::Converged);
+    // an impossible limit set: the solve fails, the fallback is clipped
+    let mut x = x0();
+    let o = c.control(0.0, 0, Phase::Ssp, &x, &Hold);
+    assert!(o.status.is_usable());
+    x[2] = f64::NAN;
+    let o = c.control(0.01, 0, Phase::Ssp, &x, &Hold);
+    assert!(o.fallback);
+    assert!(o.tau.iter().all(|v| v.is_finite() && v.abs() <= 100.0));
+    assert!(o.error.is_some() || !o.status.is_usable());
+}
