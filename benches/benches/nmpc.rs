@@ -36,6 +36,9 @@
 //!   feedback phase only (measured state → torque). Its solution quality is
 //!   not representative here: the replayed next state follows the recording
 //!   controller's torque, not the one this controller predicted with;
+//! - `riccati_converged`, `riccati_rti`, `riccati_rti_feedback`: the same
+//!   three with the Riccati interior-point QP solver (issue 9), also at
+//!   (10, 10) and (20, 20);
 //! - `slsqp`: NLopt SLSQP, default settings (only with `--features slsqp`).
 //!
 //! Layers (20x10, one mid-sequence OCP at its converged solution):
@@ -67,7 +70,9 @@ const PAPER: &str = include_str!("../../scenarios/paper.ron");
 const T_START: f64 = 0.3;
 /// Timed ticks per sequence (plus one priming tick).
 const TICKS: usize = 100;
-const HORIZONS: [(usize, usize); 3] = [(10, 5), (20, 10), (40, 20)];
+/// Horizons of every backend; the `riccati` variants also run the two
+/// without move blocking, (10, 10) and (20, 20).
+const HORIZONS: [(usize, usize); 5] = [(10, 5), (10, 10), (20, 10), (20, 20), (40, 20)];
 
 /// The inputs of one control tick.
 struct Tick {
@@ -138,9 +143,12 @@ fn variants(rec: &Recording) -> Vec<Variant> {
     };
     #[allow(unused_mut)]
     let mut v = vec![
-        ("sqp_converged", BackendSettings::Sqp(conv), false),
+        ("sqp_converged", BackendSettings::Sqp(conv.clone()), false),
         ("sqp_rti", BackendSettings::Sqp(rti.clone()), false),
-        ("sqp_rti_feedback", BackendSettings::Sqp(rti), true),
+        ("sqp_rti_feedback", BackendSettings::Sqp(rti.clone()), true),
+        ("riccati_converged", BackendSettings::Riccati(conv), false),
+        ("riccati_rti", BackendSettings::Riccati(rti.clone()), false),
+        ("riccati_rti_feedback", BackendSettings::Riccati(rti), true),
     ];
     #[cfg(feature = "slsqp")]
     v.push((
@@ -316,6 +324,9 @@ fn bench_ticks(c: &mut Criterion) {
     for (np, nc) in HORIZONS {
         report_sequence(&rec, np, nc);
         for (name, b, prep) in variants(&rec) {
+            if !name.starts_with("riccati") && np == nc {
+                continue;
+            }
             group.sample_size(if name == "slsqp" && np >= 40 { 10 } else { 20 });
             let mut replay = Replay::new(&rec, (np, nc), &b, prep);
             group.bench_function(BenchmarkId::new(name, format!("{np}x{nc}")), |bch| {

@@ -16,6 +16,12 @@
 //! `catch_unwind`, and an error or panic is stored and turned into a status
 //! after `optimize` returns (NLopt is then told to stop via a huge objective
 //! and NaN-free values).
+//!
+//! Known cost of the binding: the nlopt crate boxes each vector constraint
+//! and never frees the box (a few dozen bytes per `Nlopt` object, and this
+//! backend builds one per solve, since the closures borrow the tick's
+//! problem). SLSQP is the reference backend for comparisons, not for long
+//! real-time runs.
 
 use crate::backend::{check_positive, SolveError};
 use crate::settings::{invalid, SettingsError};
