@@ -269,3 +269,55 @@ fn slsqp_reaches_the_same_optimum() {
         assert!(dtau <= SLSQP_TAU_TOL, "{report}");
     }
 }
+
+/// The `riccati` backend on the same fixtures: the same optimum as `sqp`
+/// (cost within 1e-6 relative, torques within `RICCATI_TAU_TOL`), including
+/// the active torque and joint limits, DSP, and touchdowns in the horizon.
+const RICCATI_TAU_TOL: f64 = 1e-4;
+
+#[test]
+fn riccati_reaches_the_same_optimum_as_sqp() {
+    for name in FIXTURES {
+        let ocp = load(name);
+        let (rs, its, s) = solve_sqp(&ocp);
+        let mut b = RiccatiBackend::new(s.clone());
+        let mut it = Iterate::default();
+        let rr = b.solve(&ocp, &mut it).expect("riccati solve");
+        assert_eq!(rs.status, SolveStatus::Converged, "{name}: sqp {rs:?}");
+        assert_eq!(rr.status, SolveStatus::Converged, "{name}: riccati {rr:?}");
+        let rel = (rs.cost - rr.cost).abs() / rs.cost.abs().max(1e-12);
+        assert!(
+            rel <= 1e-6,
+            "{name}: cost sqp {} riccati {} (rel {rel:e})",
+            rs.cost,
+            rr.cost
+        );
+        assert!(
+            rr.kkt_residual <= s.tol_dual,
+            "{name}: kkt {}",
+            rr.kkt_residual
+        );
+        assert!(
+            rr.max_violation <= s.tol_primal,
+            "{name}: violation {}",
+            rr.max_violation
+        );
+        let dtau = its
+            .u
+            .iter()
+            .zip(&it.u)
+            .map(|(a, b)| (a - b).amax())
+            .fold(0.0, f64::max);
+        assert!(
+            dtau <= RICCATI_TAU_TOL,
+            "{name}: torques differ by {dtau:e} N m"
+        );
+        // the limits hold on a fresh single-shooting rollout of its torques
+        let xs = rollout(&ocp, &it.u);
+        for m in margins(&ocp, &it.u, &xs) {
+            for v in m {
+                assert!(v >= -1e-6, "{name}: a limit is violated by {v:e}");
+            }
+        }
+    }
+}
