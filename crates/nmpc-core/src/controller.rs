@@ -242,18 +242,37 @@ impl NmpcController {
                     }
                 }
             }
-            if !nodes_ok || !inputs_ok {
-                let mut ws = crate::prediction::PredictionWorkspace::new(&self.ocp.model);
-                let mut xs = vec![Vec10::zeros(); self.ocp.np()];
-                if self.ocp.rollout(&mut ws, &self.iterate.u, &mut xs).is_ok() {
-                    self.iterate.x = xs;
-                    self.iterate
-                        .lambda_dyn
-                        .iter_mut()
-                        .for_each(|l| *l = Vec10::zeros());
-                } else {
-                    self.iterate.invalidate();
+            if !nodes_ok {
+                // the labels of some nodes changed (an actual touchdown came
+                // earlier or later than predicted): take each such node from
+                // the nearest node of the old plan in the same labels, or
+                // relabel it by the leg switch; the multiple-shooting solve
+                // closes the gaps. (A rollout of the whole horizon from x0
+                // diverges on long horizons: the robot is open-loop unstable.)
+                let old = self.iterate.x.clone();
+                for j in 0..old.len() {
+                    let want = self.new_node_epochs[j];
+                    if self.node_epochs.get(j) == Some(&want) {
+                        continue;
+                    }
+                    let nearest = (0..old.len())
+                        .filter(|&k| self.node_epochs.get(k) == Some(&want))
+                        .min_by_key(|&k| k.abs_diff(j));
+                    self.iterate.x[j] = match nearest {
+                        Some(k) => old[k],
+                        None => {
+                            let (th, thd) = split(&old[j]);
+                            crate::prediction::join(
+                                &biped_model::switch_vector(&th),
+                                &biped_model::switch_vector(&thd),
+                            )
+                        }
+                    };
                 }
+                self.iterate
+                    .lambda_dyn
+                    .iter_mut()
+                    .for_each(|l| *l = Vec10::zeros());
             }
             warm = self.iterate.valid;
         }
