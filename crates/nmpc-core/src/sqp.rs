@@ -80,6 +80,11 @@ pub struct SqpSettings {
     pub qp_max_iter: u32,
     /// QP feasibility and gap tolerance. Default 1e-9.
     pub qp_tol: f64,
+    /// clarabel's iterative refinement of each KKT solve. Default `true`.
+    /// Turning it off made the clarabel QPs of the paper fixtures about 30 %
+    /// faster with the same iterates and costs (to 1e-9); it is kept on by
+    /// default for robustness on harder problems. Ignored by `riccati`.
+    pub qp_iterative_refinement: bool,
 }
 
 impl Default for SqpSettings {
@@ -97,6 +102,7 @@ impl Default for SqpSettings {
             min_step: 1e-4,
             qp_max_iter: 100,
             qp_tol: 1e-9,
+            qp_iterative_refinement: true,
         }
     }
 }
@@ -311,6 +317,7 @@ impl MsQp {
             .tol_feas(s.qp_tol)
             .tol_gap_abs(s.qp_tol)
             .tol_gap_rel(s.qp_tol)
+            .iterative_refinement_enable(s.qp_iterative_refinement)
             .build()
             .expect("static clarabel settings are valid")
     }

@@ -240,3 +240,19 @@ fn violations_are_named() {
     assert_eq!(worst[0].name, "tau3 upper, stage 1");
     let _ = Vec5::zeros();
 }
+
+#[test]
+fn iterative_refinement_off_reaches_the_same_optimum() {
+    let ocp = common::across_touchdown(20, 10, 8);
+    let (on, it_on) = solve(&ocp, common::sqp_converged());
+    let s = SqpSettings {
+        qp_iterative_refinement: false,
+        ..common::sqp_converged()
+    };
+    let (off, it_off) = solve(&ocp, s);
+    assert_eq!(off.status, SolveStatus::Converged);
+    assert!((on.cost - off.cost).abs() <= 1e-8 * on.cost.abs().max(1.0));
+    for (a, b) in it_on.u.iter().zip(&it_off.u) {
+        assert!((a - b).amax() < 1e-5);
+    }
+}
