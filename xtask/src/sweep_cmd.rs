@@ -476,6 +476,14 @@ pub fn run(args: Args) -> Result<(), CmdError> {
         "sweep: {n} runs (of {total} combinations) on {} threads",
         pool.current_num_threads()
     );
+    let bar = indicatif::ProgressBar::new(n as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "[{bar:40}] {pos}/{len} runs ({elapsed}, eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("#>-"),
+    );
     let quick = args.quick;
     let rows: Vec<Row> = pool.install(|| {
         combos
@@ -483,14 +491,16 @@ pub fn run(args: Args) -> Result<(), CmdError> {
             .map(|c| {
                 let r = run_combo(c, quick);
                 let k = done.fetch_add(1, Ordering::SeqCst) + 1;
-                eprintln!(
+                bar.inc(1);
+                bar.println(format!(
                     "[{k:>3}/{n}] {} {} ndo={} {}x{}: {} (RMS {:.3} deg, p50 {:.3} ms)",
                     c.scenario, c.backend, c.ndo, c.np, c.nc, r.status, r.rms_deg, r.solve_p50_ms
-                );
+                ));
                 r
             })
             .collect()
     });
+    bar.finish_and_clear();
     let file = SweepFile {
         schema: "biped-nmpc/sweep/1".into(),
         meta: meta_json(),

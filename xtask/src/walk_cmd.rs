@@ -91,24 +91,24 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     ) -> Result<walker_sim::RunResult, CmdError> {
         let sim = Simulation::new(scenario, opts).map_err(|e| CmdError::usage(e.to_string()))?;
         let t_end = sim.end_time();
-        let mut last_print = 0.0;
+        let bar = if quiet {
+            indicatif::ProgressBar::hidden()
+        } else {
+            indicatif::ProgressBar::new(1000)
+        };
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix}[{bar:40}] {msg} ({elapsed}, eta {eta})",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("#>-"),
+        );
+        bar.set_prefix(label.to_string());
         let result = sim.run(|t, _| {
-            if !quiet && (t - last_print >= 0.25 || t >= t_end) {
-                last_print = t;
-                let frac = (t / t_end).clamp(0.0, 1.0);
-                let n = (frac * 40.0) as usize;
-                eprint!(
-                    "\r{label}[{}{}] {:5.2}/{:.2} s sim",
-                    "#".repeat(n),
-                    "-".repeat(40 - n),
-                    t,
-                    t_end
-                );
-            }
+            bar.set_position(((t / t_end).clamp(0.0, 1.0) * 1000.0) as u64);
+            bar.set_message(format!("{t:5.2}/{t_end:.2} s sim"));
         });
-        if !quiet {
-            eprintln!();
-        }
+        bar.finish_and_clear();
         Ok(result)
     }
     let scenario = load_scenario(&args.scenario)?;
