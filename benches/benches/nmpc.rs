@@ -28,6 +28,8 @@
 //! Backends:
 //!
 //! - `sqp_converged`: the scenario's settings (converged mode, `max_iter` 10);
+//! - `sqp_condensed`: the same with the dense condensed QP (states eliminated;
+//!   `SqpSettings::qp_form`), to measure against the sparse form;
 //! - `sqp_rti`: the same, one real-time iteration per tick, whole tick timed
 //!   (linearization + QP + update);
 //! - `sqp_rti_feedback`: as the closed loop runs RTI: after each tick the
@@ -144,6 +146,14 @@ fn variants(rec: &Recording) -> Vec<Variant> {
     #[allow(unused_mut)]
     let mut v = vec![
         ("sqp_converged", BackendSettings::Sqp(conv.clone()), false),
+        (
+            "sqp_condensed",
+            BackendSettings::Sqp(SqpSettings {
+                qp_form: nmpc_core::QpForm::Condensed,
+                ..conv.clone()
+            }),
+            false,
+        ),
         ("sqp_rti", BackendSettings::Sqp(rti.clone()), false),
         ("sqp_rti_feedback", BackendSettings::Sqp(rti.clone()), true),
         ("riccati_converged", BackendSettings::Riccati(conv), false),

@@ -270,7 +270,13 @@ impl BackendSettings {
     /// [`SolveError::NotBuilt`] when the backend is not compiled in.
     pub fn build(&self) -> Result<Box<dyn OptimizerBackend>, SolveError> {
         match self {
-            BackendSettings::Sqp(s) => Ok(Box::new(crate::sqp::SqpBackend::new(s.clone()))),
+            BackendSettings::Sqp(s) => match s.qp_form {
+                crate::sqp::QpForm::Sparse => Ok(Box::new(crate::sqp::SqpBackend::new(s.clone()))),
+                crate::sqp::QpForm::Condensed => Ok(Box::new(crate::sqp::SqpCore::with_subsolver(
+                    s.clone(),
+                    crate::condensed::CondensedQp::default(),
+                ))),
+            },
             BackendSettings::Slsqp(s) => crate::slsqp::build(s.clone()),
             BackendSettings::Riccati(s) => {
                 Ok(Box::new(crate::riccati::RiccatiBackend::new(s.clone())))

@@ -31,6 +31,7 @@
 //! or nlopt; nothing here reads files.
 
 pub mod backend;
+pub mod condensed;
 pub mod controller;
 pub mod ocp;
 pub mod prediction;
@@ -51,7 +52,7 @@ pub use settings::{
     TorqueReference, WeightMatrix, Weights,
 };
 pub use slsqp::SlsqpSettings;
-pub use sqp::{SqpBackend, SqpMode, SqpSettings};
+pub use sqp::{QpForm, SqpBackend, SqpMode, SqpSettings};
 
 pub use biped_model::{Mat5, Vec5};
 

@@ -85,6 +85,18 @@ pub struct SqpSettings {
     /// faster with the same iterates and costs (to 1e-9); it is kept on by
     /// default for robustness on harder problems. Ignored by `riccati`.
     pub qp_iterative_refinement: bool,
+    /// Form of the QP given to clarabel. Default `Sparse` (multiple shooting);
+    /// `Condensed` eliminates the states (dense, for comparison). Ignored by `riccati`.
+    pub qp_form: QpForm,
+}
+
+/// The form of the `sqp` backend's QP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum QpForm {
+    /// Sparse multiple-shooting QP (states and torques as variables).
+    Sparse,
+    /// Dense condensed QP in the torques only.
+    Condensed,
 }
 
 impl Default for SqpSettings {
@@ -103,6 +115,7 @@ impl Default for SqpSettings {
             qp_max_iter: 100,
             qp_tol: 1e-9,
             qp_iterative_refinement: true,
+            qp_form: QpForm::Sparse,
         }
     }
 }

@@ -256,3 +256,36 @@ fn iterative_refinement_off_reaches_the_same_optimum() {
         assert!((a - b).amax() < 1e-5);
     }
 }
+
+#[test]
+fn condensed_qp_form_reaches_the_same_optimum_as_the_sparse_form() {
+    for (what, ocp) in [
+        ("ssp", common::hold_posture(20, 10, Phase::Ssp)),
+        ("touchdown", common::across_touchdown(20, 10, 8)),
+        ("active torque limit", {
+            let mut o = common::hold_posture(15, 8, Phase::Ssp);
+            o.tau_max[0] = 30.0;
+            o
+        }),
+    ] {
+        let (sp, it_sp) = solve(&ocp, common::sqp_converged());
+        let s = SqpSettings {
+            qp_form: QpForm::Condensed,
+            ..common::sqp_converged()
+        };
+        let mut b = BackendSettings::Sqp(s).build().unwrap();
+        let mut it = Iterate::default();
+        let cd = b.solve(&ocp, &mut it).unwrap();
+        assert_eq!(cd.status, SolveStatus::Converged, "{what}: {cd:?}");
+        assert!(
+            (sp.cost - cd.cost).abs() <= 1e-6 * sp.cost.abs().max(1.0),
+            "{what}: {} vs {}",
+            sp.cost,
+            cd.cost
+        );
+        assert!(cd.kkt_residual <= 1e-7, "{what}: kkt {}", cd.kkt_residual);
+        for (a, b) in it_sp.u.iter().zip(&it.u) {
+            assert!((a - b).amax() < 1e-4, "{what}: {a} vs {b}");
+        }
+    }
+}

@@ -1,0 +1,309 @@
+//! The dense *condensed* form of the SQP's QP, solved by clarabel — kept to
+//! measure against the sparse multiple-shooting form (`SqpSettings::qp_form`).
+//!
+//! The states are eliminated through the linearized dynamics,
+//! `Δx_n = S_n ΔU + f_n` with `S_{n+1} = A_n S_n + B_n E_{σ(n)}`,
+//! `f_{n+1} = A_n f_n + d_n` (`S_0 = 0`, `f_0 = 0`), leaving a dense QP in the
+//! `5 Nc` torques:
+//!
+//! ```text
+//! min ½ ΔUᵀ (R + Σ_n S_nᵀ Q S_n) ΔU + (r + Σ_n S_nᵀ (Q f_n + q_n))ᵀ ΔU
+//! s.t. ±R S_n^θ ΔU ≤ (q_max − Rθ_n − R f_n^θ, Rθ_n + R f_n^θ − q_min),  ±ΔU ≤ τ-box
+//! ```
+//!
+//! with `10 Np + 10 Nc` dense inequality rows. The dynamics multipliers the
+//! SQP's KKT test needs are recovered by the backward recursion
+//! `y_{n−1} = A_nᵀ y_n − (Q Δx_n + q_n) − [Rᵀ(λ_U − λ_L); 0]`.
+
+use crate::ocp::{Ocp, StageLinearization};
+use crate::prediction::split;
+use crate::sqp::{QpOutcome, QpStep, QpSubsolver, SqpSettings};
+use crate::{Vec10, Vec5};
+use biped_model::{r_matrix, relative_angles, Mat5};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use nalgebra::DMatrix;
+
+/// The condensed clarabel QP subsolver and its workspace.
+#[derive(Default)]
+pub struct CondensedQp {
+    np: usize,
+    nc: usize,
+    s: Vec<DMatrix<f64>>,
+    f: Vec<Vec10>,
+    h: DMatrix<f64>,
+    g: Vec<f64>,
+    a: DMatrix<f64>,
+    b: Vec<f64>,
+    p_csc: Option<CscMatrix<f64>>,
+    a_csc: Option<CscMatrix<f64>>,
+    solver: Option<DefaultSolver<f64>>,
+    iters: usize,
+}
+
+fn dense_csc(m: &DMatrix<f64>, upper: bool) -> CscMatrix<f64> {
+    let (rows, cols) = m.shape();
+    let mut colptr = vec![0];
+    let mut rowval = Vec::new();
+    let mut nzval = Vec::new();
+    for c in 0..cols {
+        let rmax = if upper { c + 1 } else { rows };
+        for r in 0..rmax {
+            rowval.push(r);
+            nzval.push(m[(r, c)]);
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(rows, cols, colptr, rowval, nzval)
+}
+
+fn refill(csc: &mut CscMatrix<f64>, m: &DMatrix<f64>, upper: bool) {
+    let mut k = 0;
+    for c in 0..m.ncols() {
+        let rmax = if upper { c + 1 } else { m.nrows() };
+        for r in 0..rmax {
+            csc.nzval[k] = m[(r, c)];
+            k += 1;
+        }
+    }
+}
+
+impl QpSubsolver for CondensedQp {
+    fn backend_name(&self) -> &'static str {
+        "sqp"
+    }
+
+    fn ensure(&mut self, ocp: &Ocp, _settings: &SqpSettings) {
+        let (np, nc) = (ocp.np(), ocp.nc());
+        if self.np != np || self.nc != nc || self.s.is_empty() {
+            self.np = np;
+            self.nc = nc;
+            let n = 5 * nc;
+            self.s = vec![DMatrix::zeros(10, n); np + 1];
+            self.f = vec![Vec10::zeros(); np + 1];
+            self.h = DMatrix::zeros(n, n);
+            self.g = vec![0.0; n];
+            self.a = DMatrix::zeros(10 * np + 10 * nc, n);
+            self.b = vec![0.0; 10 * np + 10 * nc];
+            self.p_csc = None;
+            self.a_csc = None;
+            self.solver = None;
+        }
+    }
+
+    fn solve_qp(
+        &mut self,
+        ocp: &Ocp,
+        lin: &[StageLinearization],
+        gaps: &[Vec10],
+        u: &[Vec5],
+        x: &[Vec10],
+        st: &SqpSettings,
+        step: &mut QpStep,
+    ) -> QpOutcome {
+        let (np, nc) = (self.np, self.nc);
+        let n = 5 * nc;
+        let reg = st.regularization;
+        let qth: Mat5 = ocp.w2 * 2.0 + Mat5::identity() * reg;
+        let rr = r_matrix();
+        // sensitivities and free response
+        self.s[0].fill(0.0);
+        self.f[0] = Vec10::zeros();
+        for j in 0..np {
+            let i = ocp.input_index(j);
+            let (a, b) = (&lin[j].a, &lin[j].b);
+            let mut next = DMatrix::<f64>::zeros(10, n);
+            for col in 0..n {
+                for r in 0..10 {
+                    let mut v = 0.0;
+                    for k in 0..10 {
+                        v += a[(r, k)] * self.s[j][(k, col)];
+                    }
+                    next[(r, col)] = v;
+                }
+            }
+            for c in 0..5 {
+                for r in 0..10 {
+                    next[(r, 5 * i + c)] += b[(r, c)];
+                }
+            }
+            self.s[j + 1] = next;
+            self.f[j + 1] = a * self.f[j] + gaps[j];
+        }
+        // Hessian and gradient
+        self.h.fill(0.0);
+        for i in 0..nc {
+            for r in 0..5 {
+                for c in 0..5 {
+                    self.h[(5 * i + r, 5 * i + c)] =
+                        2.0 * ocp.w1[(r, c)] + if r == c { reg } else { 0.0 };
+                }
+            }
+            let gi = (ocp.w1 * (u[i] - ocp.tau_ref[i])) * 2.0;
+            for c in 0..5 {
+                self.g[5 * i + c] = gi[c];
+            }
+        }
+        for node in 1..=np {
+            let sn = &self.s[node];
+            let (th, _) = split(&x[node - 1]);
+            let qn = (ocp.w2 * (th - ocp.stages[node - 1].theta_ref)) * 2.0;
+            let st_ = sn.rows(0, 5);
+            let sv = sn.rows(5, 5);
+            let qs = DMatrix::from_fn(5, 5, |r, c| qth[(r, c)]) * st_;
+            self.h += st_.transpose() * qs + sv.transpose() * sv * reg.max(1e-12);
+            let (fth, fv) = split(&self.f[node]);
+            let w = qth * fth + qn;
+            let wv = fv * reg.max(1e-12);
+            for col in 0..n {
+                let mut v = 0.0;
+                for k in 0..5 {
+                    v += st_[(k, col)] * w[k] + sv[(k, col)] * wv[k];
+                }
+                self.g[col] += v;
+            }
+            // limits on q = R θ
+            let q = relative_angles(&th);
+            let fq = rr * fth;
+            let rs = DMatrix::from_fn(5, 5, |r, c| rr[(r, c)]) * st_;
+            for k in 0..5 {
+                let ru = 5 * (node - 1) + k;
+                let rl = 5 * np + 5 * (node - 1) + k;
+                for col in 0..n {
+                    self.a[(ru, col)] = rs[(k, col)];
+                    self.a[(rl, col)] = -rs[(k, col)];
+                }
+                self.b[ru] = ocp.q_max[k] - q[k] - fq[k];
+                self.b[rl] = q[k] + fq[k] - ocp.q_min[k];
+            }
+        }
+        for i in 0..nc {
+            for c in 0..5 {
+                let ru = 10 * np + 5 * i + c;
+                let rl = 10 * np + 5 * nc + 5 * i + c;
+                for col in 0..n {
+                    self.a[(ru, col)] = 0.0;
+                    self.a[(rl, col)] = 0.0;
+                }
+                self.a[(ru, 5 * i + c)] = 1.0;
+                self.a[(rl, 5 * i + c)] = -1.0;
+                self.b[ru] = ocp.tau_max[c] - u[i][c];
+                self.b[rl] = u[i][c] - ocp.tau_min[c];
+            }
+        }
+        // clarabel: build once, then update in place (dense fixed pattern)
+        let ok = match (&mut self.solver, &mut self.p_csc, &mut self.a_csc) {
+            (Some(sv), Some(p), Some(a)) => {
+                refill(p, &self.h, true);
+                refill(a, &self.a, false);
+                sv.update_P(&*p).is_ok()
+                    && sv.update_A(&*a).is_ok()
+                    && sv.update_q(&self.g).is_ok()
+                    && sv.update_b(&self.b).is_ok()
+            }
+            _ => false,
+        };
+        if !ok {
+            let p = dense_csc(&self.h, true);
+            let a = dense_csc(&self.a, false);
+            let settings = DefaultSettingsBuilder::default()
+                .verbose(false)
+                .presolve_enable(false)
+                .input_sparse_dropzeros(false)
+                .max_iter(st.qp_max_iter)
+                .tol_feas(st.qp_tol)
+                .tol_gap_abs(st.qp_tol)
+                .tol_gap_rel(st.qp_tol)
+                .iterative_refinement_enable(st.qp_iterative_refinement)
+                .build()
+                .expect("static clarabel settings are valid");
+            let cones = [SupportedConeT::NonnegativeConeT(10 * np + 10 * nc)];
+            match DefaultSolver::new(&p, &self.g, &a, &self.b, &cones, settings) {
+                Ok(sv) => self.solver = Some(sv),
+                Err(e) => return QpOutcome::Failed(format!("clarabel setup: {e:?}")),
+            }
+            self.p_csc = Some(p);
+            self.a_csc = Some(a);
+        }
+        let sv = self.solver.as_mut().expect("solver");
+        sv.solve();
+        self.iters = sv.solution.iterations as usize;
+        let outcome = match sv.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => QpOutcome::Solved,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                return QpOutcome::Infeasible
+            }
+            SolverStatus::MaxIterations
+            | SolverStatus::MaxTime
+            | SolverStatus::InsufficientProgress => QpOutcome::Inexact,
+            other => return QpOutcome::Failed(format!("clarabel status {other:?}")),
+        };
+        let sol = &sv.solution;
+        if !sol.x.iter().all(|v| v.is_finite()) || !sol.z.iter().all(|v| v.is_finite()) {
+            return QpOutcome::Failed("non-finite QP solution".into());
+        }
+        // step
+        step.du.resize(nc, Vec5::zeros());
+        step.dx.resize(np, Vec10::zeros());
+        for i in 0..nc {
+            step.du[i] = Vec5::from_fn(|c, _| sol.x[5 * i + c]);
+        }
+        for node in 1..=np {
+            let mut dxn = self.f[node];
+            for r in 0..10 {
+                let mut v = 0.0;
+                for col in 0..n {
+                    v += self.s[node][(r, col)] * sol.x[col];
+                }
+                dxn[r] += v;
+            }
+            step.dx[node - 1] = dxn;
+        }
+        // multipliers: [dyn | qU | qL | τU | τL] as in the sparse form
+        step.y.clear();
+        step.y.resize(20 * np + 10 * nc, 0.0);
+        let (q_u, q_l) = (10 * np, 15 * np);
+        for k in 0..(10 * np + 10 * nc) {
+            step.y[10 * np + k] = sol.z[k];
+        }
+        let mut ynext = Vec10::zeros();
+        for node in (1..=np).rev() {
+            let (th, _) = split(&x[node - 1]);
+            let qn = (ocp.w2 * (th - ocp.stages[node - 1].theta_ref)) * 2.0;
+            let (dth, dv) = split(&step.dx[node - 1]);
+            let mut gnode = Vec10::zeros();
+            gnode.fixed_rows_mut::<5>(0).copy_from(&(qth * dth + qn));
+            gnode
+                .fixed_rows_mut::<5>(5)
+                .copy_from(&(dv * reg.max(1e-12)));
+            let lam = Vec5::from_fn(|k, _| {
+                step.y[q_u + 5 * (node - 1) + k] - step.y[q_l + 5 * (node - 1) + k]
+            });
+            let rl = rr.transpose() * lam;
+            let mut yprev = -gnode;
+            for k in 0..5 {
+                yprev[k] -= rl[k];
+            }
+            if node < np {
+                yprev += lin[node].a.transpose() * ynext;
+            }
+            for r in 0..10 {
+                step.y[10 * (node - 1) + r] = yprev[r];
+            }
+            ynext = yprev;
+        }
+        outcome
+    }
+
+    fn last_iterations(&self) -> usize {
+        self.iters
+    }
+
+    fn reset(&mut self) {
+        self.solver = None;
+        self.p_csc = None;
+        self.a_csc = None;
+    }
+}
