@@ -17,13 +17,13 @@
 
 use crate::ocp::{Ocp, StageLinearization};
 use crate::prediction::split;
-use crate::sqp::{QpOutcome, QpStep, QpSubsolver, SqpSettings};
+use crate::sqp::{
+    clarabel_outcome, clarabel_settings, QpOutcome, QpStep, QpSubsolver, SqpSettings,
+};
 use crate::{Vec10, Vec5};
 use biped_model::{r_matrix, relative_angles, Mat5};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::{DefaultSolver, IPSolver, SupportedConeT};
 use nalgebra::DMatrix;
 
 /// The condensed clarabel QP subsolver and its workspace.
@@ -208,17 +208,7 @@ impl QpSubsolver for CondensedQp {
         if !ok {
             let p = dense_csc(&self.h, true);
             let a = dense_csc(&self.a, false);
-            let settings = DefaultSettingsBuilder::default()
-                .verbose(false)
-                .presolve_enable(false)
-                .input_sparse_dropzeros(false)
-                .max_iter(st.qp_max_iter)
-                .tol_feas(st.qp_tol)
-                .tol_gap_abs(st.qp_tol)
-                .tol_gap_rel(st.qp_tol)
-                .iterative_refinement_enable(st.qp_iterative_refinement)
-                .build()
-                .expect("static clarabel settings are valid");
+            let settings = clarabel_settings(st);
             let cones = [SupportedConeT::NonnegativeConeT(10 * np + 10 * nc)];
             match DefaultSolver::new(&p, &self.g, &a, &self.b, &cones, settings) {
                 Ok(sv) => self.solver = Some(sv),
@@ -230,20 +220,11 @@ impl QpSubsolver for CondensedQp {
         let sv = self.solver.as_mut().expect("solver");
         sv.solve();
         self.iters = sv.solution.iterations as usize;
-        let outcome = match sv.solution.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => QpOutcome::Solved,
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-                return QpOutcome::Infeasible
-            }
-            SolverStatus::MaxIterations
-            | SolverStatus::MaxTime
-            | SolverStatus::InsufficientProgress => QpOutcome::Inexact,
-            other => return QpOutcome::Failed(format!("clarabel status {other:?}")),
-        };
         let sol = &sv.solution;
-        if !sol.x.iter().all(|v| v.is_finite()) || !sol.z.iter().all(|v| v.is_finite()) {
-            return QpOutcome::Failed("non-finite QP solution".into());
-        }
+        let outcome = match clarabel_outcome(sol) {
+            Ok(o) => o,
+            Err(o) => return o,
+        };
         // step
         step.du.resize(nc, Vec5::zeros());
         step.dx.resize(np, Vec10::zeros());

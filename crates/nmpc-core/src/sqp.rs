@@ -35,7 +35,7 @@ use crate::ocp::{Ocp, StageLinearization};
 use crate::prediction::{split, PredictionWorkspace};
 use crate::settings::{invalid, SettingsError};
 use crate::{Vec10, Vec5};
-use biped_model::relative_angles;
+use biped_model::{relative_angles, Mat5};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -163,6 +163,8 @@ struct MsQp {
     b: Vec<f64>,
     cones: Vec<SupportedConeT<f64>>,
     solver: Option<DefaultSolver<f64>>,
+    /// (W1, W2) that `p` was filled with.
+    weights: (Mat5, Mat5),
 }
 
 /// `R` as (row, col, value) entries.
@@ -202,6 +204,7 @@ impl MsQp {
                 SupportedConeT::NonnegativeConeT(10 * np + 10 * nc),
             ],
             solver: None,
+            weights: (ocp.w1, ocp.w2),
         };
         qp.fill_p(ocp, reg);
         qp
@@ -209,6 +212,7 @@ impl MsQp {
 
     /// Upper triangle of P (pattern and values).
     fn fill_p(&mut self, ocp: &Ocp, reg: f64) {
+        self.weights = (ocp.w1, ocp.w2);
         let p = &mut self.p;
         p.colptr.clear();
         p.rowval.clear();
@@ -321,20 +325,6 @@ impl MsQp {
         }
     }
 
-    fn clarabel_settings(s: &SqpSettings) -> DefaultSettings<f64> {
-        DefaultSettingsBuilder::default()
-            .verbose(false)
-            .presolve_enable(false)
-            .input_sparse_dropzeros(false)
-            .max_iter(s.qp_max_iter)
-            .tol_feas(s.qp_tol)
-            .tol_gap_abs(s.qp_tol)
-            .tol_gap_rel(s.qp_tol)
-            .iterative_refinement_enable(s.qp_iterative_refinement)
-            .build()
-            .expect("static clarabel settings are valid")
-    }
-
     /// Solve; returns clarabel's status and iteration count.
     fn solve(&mut self, s: &SqpSettings) -> Result<(SolverStatus, u32), String> {
         match &mut self.solver {
@@ -356,7 +346,7 @@ impl MsQp {
                     &self.a,
                     &self.b,
                     &self.cones,
-                    Self::clarabel_settings(s),
+                    clarabel_settings(s),
                 )
                 .map_err(|e| format!("clarabel setup: {e:?}"))?;
                 self.solver = Some(solver);
@@ -447,6 +437,43 @@ pub enum QpOutcome {
     Failed(String),
 }
 
+/// clarabel settings of every SQP QP: presolve and zero-dropping off so that
+/// in-place data updates are always accepted.
+pub(crate) fn clarabel_settings(s: &SqpSettings) -> DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .max_iter(s.qp_max_iter)
+        .tol_feas(s.qp_tol)
+        .tol_gap_abs(s.qp_tol)
+        .tol_gap_rel(s.qp_tol)
+        .iterative_refinement_enable(s.qp_iterative_refinement)
+        .build()
+        .expect("static clarabel settings are valid")
+}
+
+/// Map a clarabel solution to a QP outcome; `Err` when the solution must not
+/// be used (infeasible, failed, or non-finite).
+pub(crate) fn clarabel_outcome(
+    sol: &clarabel::solver::DefaultSolution<f64>,
+) -> Result<QpOutcome, QpOutcome> {
+    let outcome = match sol.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => QpOutcome::Solved,
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+            return Err(QpOutcome::Infeasible)
+        }
+        SolverStatus::MaxIterations
+        | SolverStatus::MaxTime
+        | SolverStatus::InsufficientProgress => QpOutcome::Inexact,
+        other => return Err(QpOutcome::Failed(format!("clarabel status {other:?}"))),
+    };
+    if !sol.x.iter().all(|v| v.is_finite()) || !sol.z.iter().all(|v| v.is_finite()) {
+        return Err(QpOutcome::Failed("non-finite QP solution".into()));
+    }
+    Ok(outcome)
+}
+
 /// The clarabel QP subsolver (sparse multiple-shooting form).
 #[derive(Default)]
 pub struct ClarabelQp {
@@ -467,10 +494,10 @@ impl QpSubsolver for ClarabelQp {
         if rebuild {
             self.qp = Some(MsQp::new(ocp, settings.regularization));
         } else if let Some(qp) = &mut self.qp {
-            // weights may change between instances: refresh P in place
-            let old = qp.p.nzval.clone();
-            qp.fill_p(ocp, settings.regularization);
-            if old != qp.p.nzval {
+            // weights may change between instances: refresh P in place, but
+            // only then (not every tick)
+            if qp.weights != (ocp.w1, ocp.w2) {
+                qp.fill_p(ocp, settings.regularization);
                 if let Some(sv) = &mut qp.solver {
                     if sv.update_P(&qp.p).is_err() {
                         qp.solver = None;
@@ -493,25 +520,16 @@ impl QpSubsolver for ClarabelQp {
         let qp = self.qp.as_mut().expect("ensure() before solve_qp()");
         qp.fill_vectors(ocp, u, x, gaps);
         qp.fill_a(ocp, lin);
-        let (status, it) = match qp.solve(s) {
-            Ok(v) => v,
+        let it = match qp.solve(s) {
+            Ok((_, it)) => it,
             Err(e) => return QpOutcome::Failed(e),
         };
         self.iters = it as usize;
-        let outcome = match status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => QpOutcome::Solved,
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-                return QpOutcome::Infeasible
-            }
-            SolverStatus::MaxIterations
-            | SolverStatus::MaxTime
-            | SolverStatus::InsufficientProgress => QpOutcome::Inexact,
-            other => return QpOutcome::Failed(format!("clarabel status {other:?}")),
-        };
         let sol = &qp.solver.as_ref().expect("solver").solution;
-        if !sol.x.iter().all(|v| v.is_finite()) || !sol.z.iter().all(|v| v.is_finite()) {
-            return QpOutcome::Failed("non-finite QP solution".into());
-        }
+        let outcome = match clarabel_outcome(sol) {
+            Ok(o) => o,
+            Err(o) => return o,
+        };
         let nc = ocp.nc();
         step.du.resize(nc, Vec5::zeros());
         step.dx.resize(ocp.np(), Vec10::zeros());

@@ -86,7 +86,7 @@ fn a_used_preparation_gives_a_usable_tick_and_the_same_plan_at_the_predicted_sta
 #[test]
 fn the_torque_is_always_finite_and_within_the_limits() {
     let mut c = controller(SqpMode::Converged);
-    // an impossible limit set: the solve fails, the fallback is clipped
+    // a NaN in the measured state: the solve is refused, the fallback is clipped
     let mut x = x0();
     let o = c.control(0.0, 0, Phase::Ssp, &x, &Hold);
     assert!(o.status.is_usable());
@@ -94,5 +94,6 @@ fn the_torque_is_always_finite_and_within_the_limits() {
     let o = c.control(0.01, 0, Phase::Ssp, &x, &Hold);
     assert!(o.fallback);
     assert!(o.tau.iter().all(|v| v.is_finite() && v.abs() <= 100.0));
-    assert!(o.error.is_some() || !o.status.is_usable());
+    assert_eq!(o.status, SolveStatus::NumericalFailure);
+    assert!(o.error.as_deref().is_some_and(|e| e.contains("non-finite")), "{:?}", o.error);
 }
