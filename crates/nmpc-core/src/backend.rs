@@ -126,6 +126,11 @@ pub struct SolveReport {
     pub times: PhaseTimes,
     /// The worst violations by name (at most 5), largest first.
     pub worst_violations: Vec<Violation>,
+    /// Largest slack of the soft limits at the returned iterate (0 when
+    /// there are none or none is used) [rad].
+    pub max_slack: f64,
+    /// The (up to five) largest slacks, by name (`q1 lower slack, stage 3`).
+    pub worst_slacks: Vec<Violation>,
 }
 
 impl SolveReport {
@@ -142,6 +147,8 @@ impl SolveReport {
             function_evals: 0,
             times: PhaseTimes::default(),
             worst_violations: Vec::new(),
+            max_slack: 0.0,
+            worst_slacks: Vec::new(),
         }
     }
 }

@@ -49,7 +49,7 @@ pub use ocp::{Ocp, OcpInstance, StageInstance, StageLinearization, StageSpec, OC
 pub use riccati::RiccatiBackend;
 pub use settings::{
     HorizonSettings, IntegratorMethod, IntegratorSettings, Limits, NmpcSettings, SettingsError,
-    TorqueReference, WeightMatrix, Weights,
+    Softness, TorqueReference, WeightMatrix, Weights,
 };
 pub use slsqp::SlsqpSettings;
 pub use sqp::{QpForm, SqpBackend, SqpMode, SqpSettings};

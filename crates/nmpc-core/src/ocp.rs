@@ -7,6 +7,13 @@
 //!      τ_min ≤ τ_i ≤ τ_max                        i = 0..Nc−1
 //! ```
 //!
+//! A relative-angle group `k` can be soft ([`Softness`]): its pair of limits
+//! becomes `q_min,k − ξ_{j,k} ≤ (Rθ_j)_k ≤ q_max,k + ξ_{j,k}`, `ξ ≥ 0`, and
+//! `Σ_j l1 ξ_{j,k} + l2 ξ_{j,k}²` joins the objective. At any state the best
+//! slack is the violation itself, `ξ = max(0, q − q_max, q_min − q)`, so
+//! [`Ocp::cost`] is the objective with that slack (an exact penalty function)
+//! and [`Ocp::slacks`] reports it; the soft groups do not count as violations.
+//!
 //! `Φ_j` is stage `j` of the prediction ([`crate::prediction`]): its contact
 //! phase, and whether the impact map and leg switch apply at its start, come
 //! from the reference's mode schedule. Every backend sees this same object:
@@ -16,7 +23,7 @@
 
 use crate::backend::Violation;
 use crate::prediction::{impact_switch, integrate, split, PredictionWorkspace};
-use crate::settings::{invalid, IntegratorSettings, Limits, NmpcSettings, SettingsError};
+use crate::settings::{invalid, IntegratorSettings, Limits, NmpcSettings, SettingsError, Softness};
 use crate::{Mat10, Mat10x5, Vec10};
 use biped_model::{relative_angles, BipedModel, DynamicsError, Mat5, ModelParams, Phase, Vec5};
 use serde::{Deserialize, Serialize};
@@ -62,6 +69,8 @@ pub struct Ocp {
     pub tau_min: Vec5,
     /// Torque upper bounds.
     pub tau_max: Vec5,
+    /// Hard or soft, per relative-angle group.
+    pub q_soft: [Softness; 5],
 }
 
 /// Evaluation of one stage: end state and Jacobians.
@@ -233,8 +242,14 @@ impl Ocp {
         Ok(())
     }
 
-    /// Objective value at `(u, x_1..x_Np)`.
+    /// Objective value at `(u, x_1..x_Np)`, including the penalty of the
+    /// soft limits at their best slack ([`Ocp::slack_penalty`]).
     pub fn cost(&self, u: &[Vec5], xs: &[Vec10]) -> f64 {
+        self.tracking_cost(u, xs) + self.slack_penalty(xs)
+    }
+
+    /// Objective without the soft-limit penalty (seed eq. 5).
+    pub fn tracking_cost(&self, u: &[Vec5], xs: &[Vec10]) -> f64 {
         let mut c = 0.0;
         for (i, ui) in u.iter().enumerate() {
             let e = ui - self.tau_ref[i];
@@ -248,6 +263,60 @@ impl Ocp {
         c
     }
 
+    /// Does any relative-angle group have soft limits?
+    pub fn has_soft(&self) -> bool {
+        self.q_soft.iter().any(|s| s.penalty().is_some())
+    }
+
+    /// Number of soft groups (slacks per node).
+    pub fn n_soft(&self) -> usize {
+        self.q_soft.iter().filter(|s| s.penalty().is_some()).count()
+    }
+
+    /// The soft groups as `(k, l1, l2)`, in order of `k`.
+    pub fn soft_groups(&self) -> impl Iterator<Item = (usize, f64, f64)> + '_ {
+        self.q_soft
+            .iter()
+            .enumerate()
+            .filter_map(|(k, s)| s.penalty().map(|(l1, l2)| (k, l1, l2)))
+    }
+
+    /// Violation of the limit pair `k` by the relative angle `q` (≥ 0).
+    #[inline]
+    pub fn q_excess(&self, k: usize, q: f64) -> f64 {
+        (q - self.q_max[k]).max(self.q_min[k] - q).max(0.0)
+    }
+
+    /// Penalty `Σ l1 ξ + l2 ξ²` of the soft groups at the best slack
+    /// `ξ = max(0, q − q_max, q_min − q)`.
+    pub fn slack_penalty(&self, xs: &[Vec10]) -> f64 {
+        if !self.has_soft() {
+            return 0.0;
+        }
+        let mut c = 0.0;
+        for x in xs {
+            let q = relative_angles(&split(x).0);
+            for (k, _, _) in self.soft_groups() {
+                c += self.q_soft[k].cost(self.q_excess(k, q[k]));
+            }
+        }
+        c
+    }
+
+    /// Slacks of the soft groups at `xs`: (largest, worst five by name,
+    /// e.g. `q1 lower slack, stage 3`).
+    pub fn slacks(&self, xs: &[Vec10]) -> (f64, Vec<Violation>) {
+        let mut worst = Worst::default();
+        for (j, x) in xs.iter().enumerate() {
+            let q = relative_angles(&split(x).0);
+            for (k, _, _) in self.soft_groups() {
+                worst.push(q[k] - self.q_max[k], 2, j + 1, k);
+                worst.push(self.q_min[k] - q[k], 3, j + 1, k);
+            }
+        }
+        (worst.max, worst.named(" slack"))
+    }
+
     /// Violations of the limits at `(u, x)`, as (largest, worst five by name).
     /// With `gaps`, the dynamics defects `Φ_j(x_j) − x_{j+1}` are included.
     /// A NaN counts as an infinite violation (fail closed). Only the five
@@ -258,59 +327,29 @@ impl Ocp {
         xs: &[Vec10],
         gaps: Option<&[Vec10]>,
     ) -> (f64, Vec<Violation>) {
-        // (amount, kind, stage, component); kind 0 tau upper, 1 tau lower, 2 q upper, 3 q lower, 4 dynamics
-        let mut worst: [(f64, u8, usize, usize); 5] = [(0.0, 0, 0, 0); 5];
-        let mut max = 0.0f64;
-        let mut push = |amount: f64, kind: u8, stage: usize, comp: usize| {
-            let a = if amount.is_nan() {
-                f64::INFINITY
-            } else {
-                amount
-            };
-            if a > 0.0 {
-                max = max.max(a);
-                if a > worst[4].0 {
-                    worst[4] = (a, kind, stage, comp);
-                    worst.sort_by(|x, y| y.0.total_cmp(&x.0));
-                }
-            }
-        };
+        let mut worst = Worst::default();
         for (i, ui) in u.iter().enumerate() {
             for k in 0..5 {
-                push(ui[k] - self.tau_max[k], 0, i, k);
-                push(self.tau_min[k] - ui[k], 1, i, k);
+                worst.push(ui[k] - self.tau_max[k], 0, i, k);
+                worst.push(self.tau_min[k] - ui[k], 1, i, k);
             }
         }
         for (j, x) in xs.iter().enumerate() {
             let (th, _) = split(x);
             let q = relative_angles(&th);
-            for k in 0..5 {
-                push(q[k] - self.q_max[k], 2, j + 1, k);
-                push(self.q_min[k] - q[k], 3, j + 1, k);
+            for k in (0..5).filter(|&k| self.q_soft[k] == Softness::Hard) {
+                worst.push(q[k] - self.q_max[k], 2, j + 1, k);
+                worst.push(self.q_min[k] - q[k], 3, j + 1, k);
             }
         }
         if let Some(g) = gaps {
             for (j, gj) in g.iter().enumerate() {
                 for k in 0..10 {
-                    push(gj[k].abs(), 4, j, k);
+                    worst.push(gj[k].abs(), 4, j, k);
                 }
             }
         }
-        let named = worst
-            .iter()
-            .filter(|w| w.0 > 0.0)
-            .map(|&(amount, kind, stage, k)| Violation {
-                name: match kind {
-                    0 => format!("tau{} upper, stage {stage}", k + 1),
-                    1 => format!("tau{} lower, stage {stage}", k + 1),
-                    2 => format!("q{k} upper, stage {stage}"),
-                    3 => format!("q{k} lower, stage {stage}"),
-                    _ => format!("dynamics x{}, stage {stage}", k + 1),
-                },
-                amount,
-            })
-            .collect();
-        (max, named)
+        (worst.max, worst.named(""))
     }
 
     /// Largest violation only (no names, no allocation).
@@ -331,7 +370,7 @@ impl Ocp {
         }
         for x in xs {
             let q = relative_angles(&split(x).0);
-            for k in 0..5 {
+            for k in (0..5).filter(|&k| self.q_soft[k] == Softness::Hard) {
                 upd(q[k] - self.q_max[k]);
                 upd(self.q_min[k] - q[k]);
             }
@@ -344,6 +383,50 @@ impl Ocp {
             }
         }
         max
+    }
+}
+
+/// The five largest entries of a scan over named constraint rows, without
+/// allocating per row. A NaN counts as an infinite violation (fail closed).
+#[derive(Default)]
+struct Worst {
+    /// (amount, kind, stage, component); kind 0 tau upper, 1 tau lower,
+    /// 2 q upper, 3 q lower, 4 dynamics.
+    rows: [(f64, u8, usize, usize); 5],
+    max: f64,
+}
+
+impl Worst {
+    fn push(&mut self, amount: f64, kind: u8, stage: usize, comp: usize) {
+        let a = if amount.is_nan() {
+            f64::INFINITY
+        } else {
+            amount
+        };
+        if a > 0.0 {
+            self.max = self.max.max(a);
+            if a > self.rows[4].0 {
+                self.rows[4] = (a, kind, stage, comp);
+                self.rows.sort_by(|x, y| y.0.total_cmp(&x.0));
+            }
+        }
+    }
+
+    fn named(&self, suffix: &str) -> Vec<Violation> {
+        self.rows
+            .iter()
+            .filter(|w| w.0 > 0.0)
+            .map(|&(amount, kind, stage, k)| Violation {
+                name: match kind {
+                    0 => format!("tau{} upper, stage {stage}", k + 1),
+                    1 => format!("tau{} lower, stage {stage}", k + 1),
+                    2 => format!("q{k} upper{suffix}, stage {stage}"),
+                    3 => format!("q{k} lower{suffix}, stage {stage}"),
+                    _ => format!("dynamics x{}, stage {stage}", k + 1),
+                },
+                amount,
+            })
+            .collect()
     }
 }
 
@@ -429,6 +512,7 @@ impl Ocp {
                 q_max: self.q_max.into(),
                 tau_min: self.tau_min.into(),
                 tau_max: self.tau_max.into(),
+                q_soft: self.q_soft,
             },
             initial_guess: initial_guess
                 .map(|g| g.iter().map(|t| std::array::from_fn(|k| t[k])).collect()),
@@ -454,6 +538,7 @@ impl Ocp {
         if inst.stages.len() < inst.tau_ref.len() {
             return Err(invalid("stages", "needs Np >= Nc entries"));
         }
+        inst.limits.validate_soft("limits")?;
         if inst.integrator.substeps == 0 {
             return Err(invalid("integrator.substeps", "must be at least 1"));
         }
@@ -479,6 +564,7 @@ impl Ocp {
             q_max: Vec5::from(inst.limits.q_max),
             tau_min: Vec5::from(inst.limits.tau_min),
             tau_max: Vec5::from(inst.limits.tau_max),
+            q_soft: inst.limits.q_soft,
         };
         ocp.check().map_err(|e| invalid("instance", e))?;
         if let Some(g) = &inst.initial_guess {
@@ -517,6 +603,7 @@ impl Ocp {
             q_max: Vec5::from(l.q_max),
             tau_min: Vec5::from(l.tau_min),
             tau_max: Vec5::from(l.tau_max),
+            q_soft: l.q_soft,
         }
     }
 

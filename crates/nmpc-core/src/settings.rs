@@ -113,7 +113,54 @@ pub struct Weights {
     pub w2: WeightMatrix,
 }
 
+/// How one group of state constraints (the lower and upper limit of one
+/// relative angle `q_k`, at every predicted node) is enforced.
+///
+/// `Soft { l1, l2 }` adds one slack `ξ_{j,k} ≥ 0` per node `j` and relaxes the
+/// pair to `q_min,k − ξ ≤ q_k(x_j) ≤ q_max,k + ξ`, with the penalty
+/// `l1 ξ + l2 ξ²` in the objective. One slack serves both sides (the bounds are
+/// ordered, so at most one side can be violated). The L1 term is an *exact*
+/// penalty: when the hard problem is feasible and `l1` exceeds the largest
+/// multiplier of that group's limits, the soft problem has the hard solution
+/// (with `ξ = 0`). The quadratic term alone is not exact.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub enum Softness {
+    /// A hard constraint (the default).
+    #[default]
+    Hard,
+    /// Slack with penalty `l1 ξ + l2 ξ²` (`l1, l2 ≥ 0`, not both zero).
+    Soft {
+        /// Exact (L1) penalty weight [1/rad].
+        l1: f64,
+        /// Quadratic penalty weight [1/rad²].
+        l2: f64,
+    },
+}
+
+impl Softness {
+    /// `(l1, l2)` of a soft group, `None` when hard.
+    #[inline]
+    pub fn penalty(&self) -> Option<(f64, f64)> {
+        match *self {
+            Softness::Hard => None,
+            Softness::Soft { l1, l2 } => Some((l1, l2)),
+        }
+    }
+
+    /// Penalty of a slack `ξ ≥ 0` (0 when hard).
+    #[inline]
+    pub fn cost(&self, xi: f64) -> f64 {
+        match *self {
+            Softness::Hard => 0.0,
+            Softness::Soft { l1, l2 } => l1 * xi + l2 * xi * xi,
+        }
+    }
+}
+
 /// Limits of seed eqs. (6), (7).
+///
+/// Torque limits are always hard (they are the actuator's); the relative-angle
+/// limits are hard unless `q_soft` makes a group soft ([`Softness`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Limits {
@@ -125,6 +172,9 @@ pub struct Limits {
     pub tau_min: [f64; 5],
     /// Upper bounds of the actuator torques τ [N m].
     pub tau_max: [f64; 5],
+    /// Per relative angle `q_k`: hard (default) or soft limits.
+    #[serde(default)]
+    pub q_soft: [Softness; 5],
 }
 
 impl Limits {
@@ -137,6 +187,7 @@ impl Limits {
             q_max: [0.8, 2.0, 1.2, 1.2, 2.0],
             tau_min: [-100.0; 5],
             tau_max: [100.0; 5],
+            q_soft: [Softness::Hard; 5],
         }
     }
 
@@ -160,6 +211,31 @@ impl Limits {
                     return Err(invalid(
                         format!("{prefix}.{name}_min[{k}]"),
                         format!("lower bound {lo} exceeds upper bound {hi}: the limits are contradictory"),
+                    ));
+                }
+            }
+        }
+        self.validate_soft(prefix)
+    }
+
+    /// Check the soft-limit penalties only (finite, ≥ 0, not both zero).
+    ///
+    /// # Errors
+    /// Names the first bad group, e.g. `limits.q_soft[1]`.
+    pub fn validate_soft(&self, prefix: &str) -> Result<(), SettingsError> {
+        for k in 0..5 {
+            if let Some((l1, l2)) = self.q_soft[k].penalty() {
+                let field = format!("{prefix}.q_soft[{k}]");
+                if !(l1.is_finite() && l1 >= 0.0 && l2.is_finite() && l2 >= 0.0) {
+                    return Err(invalid(
+                        field,
+                        format!("penalties must be finite and >= 0, got l1 = {l1}, l2 = {l2}"),
+                    ));
+                }
+                if l1 == 0.0 && l2 == 0.0 {
+                    return Err(invalid(
+                        field,
+                        "l1 = l2 = 0 would leave the limit unenforced: use Hard or a positive penalty",
                     ));
                 }
             }
@@ -228,6 +304,16 @@ impl NmpcSettings {
         self.weights.w1.validate("weights.w1", true)?;
         self.weights.w2.validate("weights.w2", false)?;
         self.limits.validate("limits")?;
+        if let BackendSettings::Sqp(sq) = &self.solver {
+            if sq.qp_form == crate::sqp::QpForm::Condensed
+                && self.limits.q_soft.iter().any(|s| s.penalty().is_some())
+            {
+                return Err(invalid(
+                    "solver.qp_form",
+                    "the condensed QP form does not support soft limits (limits.q_soft): use Sparse",
+                ));
+            }
+        }
         self.solver.validate()
     }
 }

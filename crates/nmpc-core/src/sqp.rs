@@ -33,7 +33,7 @@ use crate::backend::{
 };
 use crate::ocp::{Ocp, StageLinearization};
 use crate::prediction::{split, PredictionWorkspace};
-use crate::settings::{invalid, SettingsError};
+use crate::settings::{invalid, SettingsError, Softness};
 use crate::{Vec10, Vec5};
 use biped_model::{relative_angles, Mat5};
 use clarabel::algebra::CscMatrix;
@@ -154,9 +154,17 @@ impl SqpSettings {
 }
 
 /// The sparse multiple-shooting QP in clarabel's form, with a fixed pattern.
+///
+/// Variables `(Δτ_0..Δτ_{Nc−1}, Δx_1..Δx_Np, ξ)`, where `ξ` (absolute, not a
+/// step: the NLP slack is always the violation itself) holds `ns` slacks per
+/// node for the `ns` soft groups, node-major. Rows `[dynamics 10Np | q upper
+/// 5Np | q lower 5Np | τ upper 5Nc | τ lower 5Nc | ξ ≥ 0 ns·Np]`; a soft
+/// group's q rows read `±RΔθ − ξ ≤ b`.
 struct MsQp {
     np: usize,
     nc: usize,
+    /// soft groups as (k, l1, l2)
+    soft: Vec<(usize, f64, f64)>,
     p: CscMatrix<f64>,
     a: CscMatrix<f64>,
     q: Vec<f64>,
@@ -181,27 +189,28 @@ const R_ENTRIES: [(usize, usize, f64); 9] = [
 ];
 
 impl MsQp {
-    fn n(np: usize, nc: usize) -> usize {
-        5 * nc + 10 * np
+    fn n(np: usize, nc: usize, ns: usize) -> usize {
+        5 * nc + 10 * np + ns * np
     }
-    fn m(np: usize, nc: usize) -> usize {
-        20 * np + 10 * nc
+    fn m(np: usize, nc: usize, ns: usize) -> usize {
+        20 * np + 10 * nc + ns * np
     }
 
     fn new(ocp: &Ocp, reg: f64) -> Self {
-        let (np, nc) = (ocp.np(), ocp.nc());
-        let n = Self::n(np, nc);
-        let m = Self::m(np, nc);
+        let (np, nc, ns) = (ocp.np(), ocp.nc(), ocp.n_soft());
+        let n = Self::n(np, nc, ns);
+        let m = Self::m(np, nc, ns);
         let mut qp = MsQp {
             np,
             nc,
+            soft: ocp.soft_groups().collect(),
             p: CscMatrix::new(n, n, vec![0; n + 1], vec![], vec![]),
             a: CscMatrix::new(m, n, vec![0; n + 1], vec![], vec![]),
             q: vec![0.0; n],
             b: vec![0.0; m],
             cones: vec![
                 SupportedConeT::ZeroConeT(10 * np),
-                SupportedConeT::NonnegativeConeT(10 * np + 10 * nc),
+                SupportedConeT::NonnegativeConeT(10 * np + 10 * nc + ns * np),
             ],
             solver: None,
             weights: (ocp.w1, ocp.w2),
@@ -241,6 +250,15 @@ impl MsQp {
                     p.rowval.push(off + 10 * j + c);
                     p.nzval.push(reg.max(1e-12));
                 }
+                p.colptr.push(p.rowval.len());
+            }
+        }
+        let off_s = off + 10 * self.np;
+        let ns = self.soft.len();
+        for j in 0..self.np {
+            for (g, &(_, _, l2)) in self.soft.iter().enumerate() {
+                p.rowval.push(off_s + ns * j + g);
+                p.nzval.push(2.0 * l2 + reg.max(1e-12));
                 p.colptr.push(p.rowval.len());
             }
         }
@@ -296,6 +314,19 @@ impl MsQp {
                 a.colptr.push(a.rowval.len());
             }
         }
+        let ns = self.soft.len();
+        let s_rows = 20 * np + 10 * nc;
+        for node in 1..=np {
+            for (g, &(k, _, _)) in self.soft.iter().enumerate() {
+                a.rowval.push(q_u + 5 * (node - 1) + k);
+                a.nzval.push(-1.0);
+                a.rowval.push(q_l + 5 * (node - 1) + k);
+                a.nzval.push(-1.0);
+                a.rowval.push(s_rows + ns * (node - 1) + g);
+                a.nzval.push(-1.0);
+                a.colptr.push(a.rowval.len());
+            }
+        }
     }
 
     /// Linear term q and right-hand side b.
@@ -321,6 +352,14 @@ impl MsQp {
             for k in 0..5 {
                 self.b[10 * np + 5 * j + k] = ocp.q_max[k] - q[k];
                 self.b[15 * np + 5 * j + k] = q[k] - ocp.q_min[k];
+            }
+        }
+        let ns = self.soft.len();
+        let (off_s, s_rows) = (off + 10 * np, 20 * np + 10 * nc);
+        for j in 0..np {
+            for (g, &(_, l1, _)) in self.soft.iter().enumerate() {
+                self.q[off_s + ns * j + g] = l1;
+                self.b[s_rows + ns * j + g] = 0.0;
             }
         }
     }
@@ -359,13 +398,19 @@ impl MsQp {
 }
 
 /// A QP subproblem solver of the SQP: given the stage linearizations, the
-/// defects and the iterate, return the step `(Δτ, Δx)` and the multipliers of
-/// every QP row in the layout `[dynamics 10Np | q upper 5Np | q lower 5Np |
-/// τ upper 5Nc | τ lower 5Nc]` (clarabel's sign convention: `∇f + Aᵀy = 0`,
-/// inequality multipliers ≥ 0).
+/// defects and the iterate, return the step `(Δτ, Δx)`, the slacks `ξ` of the
+/// soft groups, and the multipliers of every QP row in the layout
+/// `[dynamics 10Np | q upper 5Np | q lower 5Np | τ upper 5Nc | τ lower 5Nc |
+/// ξ ≥ 0 ns·Np]` (clarabel's sign convention: `∇f + Aᵀy = 0`, inequality
+/// multipliers ≥ 0). A soft group's q rows read `±RΔθ − ξ ≤ b`.
 pub trait QpSubsolver {
     /// Short name of the backend that uses this subsolver.
     fn backend_name(&self) -> &'static str;
+    /// Does this subsolver handle soft limits ([`Ocp::q_soft`])? Default no:
+    /// the SQP then refuses a problem with soft groups.
+    fn supports_soft(&self) -> bool {
+        false
+    }
     /// Prepare for a problem of this size and these weights.
     fn ensure(&mut self, ocp: &Ocp, settings: &SqpSettings);
     /// Solve one QP.
@@ -420,6 +465,8 @@ pub struct QpStep {
     pub du: Vec<Vec5>,
     /// Δx_n, nodes 1..Np.
     pub dx: Vec<Vec10>,
+    /// Slacks `ξ` of the soft groups (absolute), node-major: `ns·j + g`.
+    pub xi: Vec<f64>,
     /// Multipliers of every row.
     pub y: Vec<f64>,
 }
@@ -486,9 +533,17 @@ impl QpSubsolver for ClarabelQp {
         "sqp"
     }
 
+    fn supports_soft(&self) -> bool {
+        true
+    }
+
     fn ensure(&mut self, ocp: &Ocp, settings: &SqpSettings) {
         let rebuild = match &self.qp {
-            Some(q) => q.np != ocp.np() || q.nc != ocp.nc(),
+            Some(q) => {
+                q.np != ocp.np()
+                    || q.nc != ocp.nc()
+                    || !q.soft.iter().copied().eq(ocp.soft_groups())
+            }
             None => true,
         };
         if rebuild {
@@ -539,6 +594,8 @@ impl QpSubsolver for ClarabelQp {
         for j in 0..ocp.np() {
             step.dx[j] = Vec10::from_fn(|c, _| sol.x[5 * nc + 10 * j + c]);
         }
+        step.xi.clear();
+        step.xi.extend_from_slice(&sol.x[5 * nc + 10 * ocp.np()..]);
         step.y.clear();
         step.y.extend_from_slice(&sol.z);
         outcome
@@ -612,13 +669,14 @@ impl<Q: QpSubsolver> SqpCore<Q> {
 
     fn ensure_workspace(&mut self, ocp: &Ocp) {
         let (np, nc) = (ocp.np(), ocp.nc());
-        if self.lin.len() != np || self.trial_u.len() != nc {
+        let m = MsQp::m(np, nc, ocp.n_soft());
+        if self.lin.len() != np || self.trial_u.len() != nc || self.y.len() != m {
             self.lin = vec![StageLinearization::default(); np];
             self.gaps = vec![Vec10::zeros(); np];
             self.trial_u = vec![Vec5::zeros(); nc];
             self.trial_x = vec![Vec10::zeros(); np];
             self.trial_gaps = vec![Vec10::zeros(); np];
-            self.y = vec![0.0; MsQp::m(np, nc)];
+            self.y = vec![0.0; m];
             self.y_valid = false;
         }
         self.qp.ensure(ocp, &self.settings);
@@ -668,6 +726,26 @@ fn kkt_measures(
         }
         res = res.max(g.amax());
     }
+    // soft groups: stationarity in ξ, l1 + 2 l2 ξ − y_up − y_lo − y_ξ = 0 with
+    // y_ξ ≥ 0, y_ξ ξ = 0, at the best slack ξ = excess(q). The multiplier y_ξ
+    // of `ξ ≥ 0` is eliminated (its best value is max(0, rest) when ξ = 0 and
+    // 0 when ξ > 0): an interior point leaves `ξ ≥ 0` rows that are weakly
+    // active (l1 = 0, ξ = 0) with y_ξ ≈ ξ ≈ √μ, which must not read as a
+    // dual residual.
+    let mut xi = [0.0f64; 5];
+    for j in 0..np {
+        let q = relative_angles(&split(&x[j]).0);
+        for (k, l1, l2) in ocp.soft_groups() {
+            xi[k] = ocp.q_excess(k, q[k]);
+            let rest = l1 + 2.0 * l2 * xi[k] - y[q_u + 5 * j + k] - y[q_l + 5 * j + k];
+            let r = if xi[k] > 0.0 {
+                rest.abs()
+            } else {
+                (-rest).max(0.0)
+            };
+            res = res.max(r);
+        }
+    }
     let m = y.len().max(1) as f64;
     let y1: f64 = y.iter().map(|v| v.abs()).sum();
     let sd = (100.0f64).max(y1 / m) / 100.0;
@@ -676,9 +754,13 @@ fn kkt_measures(
     for j in 0..np {
         let (th, _) = split(&x[j]);
         let q = relative_angles(&th);
+        xi = [0.0; 5];
+        for (k, _, _) in ocp.soft_groups() {
+            xi[k] = ocp.q_excess(k, q[k]);
+        }
         for k in 0..5 {
-            compl = compl.max((y[q_u + 5 * j + k] * (ocp.q_max[k] - q[k]).max(0.0)).abs());
-            compl = compl.max((y[q_l + 5 * j + k] * (q[k] - ocp.q_min[k]).max(0.0)).abs());
+            compl = compl.max((y[q_u + 5 * j + k] * (ocp.q_max[k] + xi[k] - q[k]).max(0.0)).abs());
+            compl = compl.max((y[q_l + 5 * j + k] * (q[k] - ocp.q_min[k] + xi[k]).max(0.0)).abs());
         }
     }
     for i in 0..nc {
@@ -690,7 +772,8 @@ fn kkt_measures(
     (res / sd, compl / sd)
 }
 
-/// L1 infeasibility: defects and bound violations.
+/// L1 infeasibility: defects and bound violations (hard limits only; the
+/// soft groups' excess is a slack, priced in the objective).
 fn infeasibility_l1(ocp: &Ocp, u: &[Vec5], x: &[Vec10], gaps: &[Vec10]) -> f64 {
     let mut s = 0.0;
     for g in gaps {
@@ -704,11 +787,45 @@ fn infeasibility_l1(ocp: &Ocp, u: &[Vec5], x: &[Vec10], gaps: &[Vec10]) -> f64 {
     for xj in x {
         let (th, _) = split(xj);
         let q = relative_angles(&th);
-        for k in 0..5 {
+        for k in (0..5).filter(|&k| ocp.q_soft[k] == Softness::Hard) {
             s += (q[k] - ocp.q_max[k]).max(0.0) + (ocp.q_min[k] - q[k]).max(0.0);
         }
     }
     s
+}
+
+/// Penalty `Σ l1 ξ + l2 ξ²` of the QP's slacks (layout of [`QpStep::xi`]).
+fn qp_slack_penalty(ocp: &Ocp, xi: &[f64]) -> f64 {
+    let ns = ocp.n_soft();
+    if ns == 0 {
+        return 0.0;
+    }
+    let mut c = 0.0;
+    for row in xi.chunks(ns) {
+        for (g, (_, l1, l2)) in ocp.soft_groups().enumerate() {
+            let v = row[g].max(0.0);
+            c += l1 * v + l2 * v * v;
+        }
+    }
+    c
+}
+
+/// Largest multiplier of the rows the merit's infeasibility measures:
+/// dynamics, hard q limits, torque limits (the soft rows always hold).
+fn merit_multiplier(ocp: &Ocp, y: &[f64]) -> f64 {
+    let (np, nc) = (ocp.np(), ocp.nc());
+    let mut m = y[..10 * np]
+        .iter()
+        .chain(&y[20 * np..20 * np + 10 * nc])
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    for j in 0..np {
+        for k in (0..5).filter(|&k| ocp.q_soft[k] == Softness::Hard) {
+            m = m
+                .max(y[10 * np + 5 * j + k].abs())
+                .max(y[15 * np + 5 * j + k].abs());
+        }
+    }
+    m
 }
 
 fn all_finite(v: &[Vec10]) -> bool {
@@ -805,6 +922,12 @@ impl<Q: QpSubsolver> OptimizerBackend for SqpCore<Q> {
     fn solve(&mut self, ocp: &Ocp, it: &mut Iterate) -> Result<SolveReport, SolveError> {
         let t_start = Instant::now();
         ocp.check().map_err(SolveError::InvalidProblem)?;
+        if ocp.has_soft() && !self.qp.supports_soft() {
+            return Err(SolveError::InvalidProblem(format!(
+                "this QP form of `{}` does not support soft limits (limits.q_soft)",
+                self.qp.backend_name()
+            )));
+        }
         self.ensure_workspace(ocp);
         let s = self.settings.clone();
         let (np, nc) = (ocp.np(), ocp.nc());
@@ -931,13 +1054,21 @@ impl<Q: QpSubsolver> OptimizerBackend for SqpCore<Q> {
             let dx = |j: usize| step.dx[j];
             let mut alpha = 1.0;
             if s.mode == SqpMode::Converged {
-                let ymax = step.y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let ymax = merit_multiplier(ocp, &step.y);
                 self.merit_mu = self.merit_mu.max(1.1 * ymax + 1e-3);
                 let mu = self.merit_mu;
                 let f0 = ocp.cost(&it.u, &it.x);
                 let inf0 = infeasibility_l1(ocp, &it.u, &it.x, &self.gaps);
                 let phi0 = f0 + mu * inf0;
-                let grad_dz = grad_dot_step(ocp, &it.u, &it.x, &step.du, &step.dx);
+                // the soft penalty is convex along the step and the QP's
+                // slacks bound the excess at the full step, so
+                // P(α) ≤ P(0) + α (P_qp − P(0)): a valid model decrease
+                let pen_step = if ocp.has_soft() {
+                    qp_slack_penalty(ocp, &step.xi) - ocp.slack_penalty(&it.x)
+                } else {
+                    0.0
+                };
+                let grad_dz = grad_dot_step(ocp, &it.u, &it.x, &step.du, &step.dx) + pen_step;
                 let dphi = grad_dz - mu * inf0;
                 loop {
                     for i in 0..nc {
@@ -1041,6 +1172,11 @@ impl<Q: QpSubsolver> OptimizerBackend for SqpCore<Q> {
         report.function_evals = evals;
         report.times = times;
         report.worst_violations = worst;
+        if ocp.has_soft() {
+            let (max_slack, worst_slacks) = ocp.slacks(&it.x);
+            report.max_slack = max_slack;
+            report.worst_slacks = worst_slacks;
+        }
         Ok(report)
     }
 }

@@ -95,5 +95,9 @@ fn the_torque_is_always_finite_and_within_the_limits() {
     assert!(o.fallback);
     assert!(o.tau.iter().all(|v| v.is_finite() && v.abs() <= 100.0));
     assert_eq!(o.status, SolveStatus::NumericalFailure);
-    assert!(o.error.as_deref().is_some_and(|e| e.contains("non-finite")), "{:?}", o.error);
+    assert!(
+        o.error.as_deref().is_some_and(|e| e.contains("non-finite")),
+        "{:?}",
+        o.error
+    );
 }
