@@ -70,7 +70,7 @@ fn csv_f(v: f64) -> String {
 }
 
 /// Scalar columns of log.csv after the vector blocks, with their values.
-const SCALAR_COLUMNS: [&str; 11] = [
+const SCALAR_COLUMNS: [&str; 12] = [
     "hip_x",
     "hip_y",
     "tip_x",
@@ -82,9 +82,10 @@ const SCALAR_COLUMNS: [&str; 11] = [
     "qp_ms",
     "line_search_ms",
     "observer_ms",
+    "max_slack",
 ];
 
-fn scalar_values(row: &walker_sim::LogRow) -> [f64; 11] {
+fn scalar_values(row: &walker_sim::LogRow) -> [f64; 12] {
     [
         row.hip[0],
         row.hip[1],
@@ -97,6 +98,7 @@ fn scalar_values(row: &walker_sim::LogRow) -> [f64; 11] {
         row.qp_ms,
         row.line_search_ms,
         row.observer_ms,
+        row.max_slack,
     ]
 }
 
@@ -306,6 +308,7 @@ mod tests {
             qp_ms: 0.7,
             line_search_ms: 0.2,
             observer_ms: 0.01,
+            max_slack: 0.25,
             status: "converged",
             iterations: 2,
             warm: true,
@@ -318,6 +321,7 @@ mod tests {
         assert_eq!(at("stance_foot_x"), "0.36");
         assert_eq!(at("prep_ms"), "0.1");
         assert_eq!(at("observer_ms"), "0.01");
+        assert_eq!(at("max_slack"), "0.25");
         assert_eq!(at("status"), "converged");
         assert_eq!(at("theta_ref5"), "0.3");
         for required in [

@@ -70,6 +70,9 @@ struct SolveOutput<'a> {
     max_violation: Option<f64>,
     kkt_residual: Option<f64>,
     worst_violations: &'a [Violation],
+    /// Largest slack of the soft limits (0 when all are hard) [rad].
+    max_slack: f64,
+    worst_slacks: &'a [Violation],
     rollout_cost: Option<f64>,
     rollout_max_violation: Option<f64>,
     tau: Vec<[f64; 5]>,
@@ -176,6 +179,7 @@ fn evaluate(args: &Args) -> Result<(), CmdError> {
     let (status, cost, viol) = if ok {
         let (v, worst) = ocp.violations(&u, &xs, None);
         report.worst_violations = worst;
+        (report.max_slack, report.worst_slacks) = ocp.slacks(&xs);
         ("evaluated", ocp.cost(&u, &xs), v)
     } else {
         ("rollout_failed", f64::NAN, f64::NAN)
@@ -259,6 +263,8 @@ fn emit_with_status(
         max_violation: finite(report.max_violation),
         kkt_residual: finite(report.kkt_residual),
         worst_violations: &report.worst_violations,
+        max_slack: report.max_slack,
+        worst_slacks: &report.worst_slacks,
         rollout_cost,
         rollout_max_violation: rollout_viol,
         tau: it.u.iter().map(arr5).collect(),
@@ -317,6 +323,12 @@ fn print_text(args: &Args, o: &SolveOutput) {
     } else {
         println!("worst violations");
         for v in o.worst_violations {
+            println!("  {:<28} {:.3e}", v.name, v.amount);
+        }
+    }
+    if !o.worst_slacks.is_empty() {
+        println!("soft-limit slacks (largest {:.3e} rad)", o.max_slack);
+        for v in o.worst_slacks {
             println!("  {:<28} {:.3e}", v.name, v.amount);
         }
     }

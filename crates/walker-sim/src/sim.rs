@@ -73,6 +73,10 @@ pub fn sample_labels(r: &Reference, step: usize, t: f64) -> traj_gen::RefSample 
     })
 }
 
+/// A plan whose largest soft-limit slack exceeds this [rad] relaxes a limit
+/// (counted in the summary, marked in the events).
+pub const SLACK_EVENT_THRESHOLD: f64 = 1e-6;
+
 /// One row of the closed-loop log (one per control tick).
 #[derive(Debug, Clone, Serialize)]
 pub struct LogRow {
@@ -114,6 +118,9 @@ pub struct LogRow {
     pub line_search_ms: f64,
     /// Observer updates over the control period [ms].
     pub observer_ms: f64,
+    /// Largest slack of the soft relative-angle limits in the tick's plan
+    /// [rad] (0 when every limit is hard or none is relaxed).
+    pub max_slack: f64,
     /// Solve status.
     pub status: &'static str,
     /// SQP iterations.
@@ -234,6 +241,12 @@ pub struct Summary {
     pub contact_violations: usize,
     /// Joint-limit violations of the plant (onsets).
     pub joint_limit_violations: usize,
+    /// Control ticks whose plan relaxes a soft limit (slack > 1e-6 rad).
+    #[serde(default)]
+    pub soft_limit_ticks: usize,
+    /// Largest slack of the soft limits over the run [rad].
+    #[serde(default)]
+    pub max_slack_rad: f64,
     /// Norm of the projection of the initial rates onto the DSP constraint [rad/s].
     pub initial_velocity_correction: f64,
     /// Largest |centre of pressure| implied by the stance ankle torque [m].
@@ -285,6 +298,9 @@ pub struct Simulation {
     fallbacks: usize,
     contact_violations: usize,
     joint_limit_violations: usize,
+    soft_limit_ticks: usize,
+    max_slack: f64,
+    last_slack: f64,
     contact_bad: bool,
     joint_bad: bool,
     max_cop: f64,
@@ -394,6 +410,9 @@ impl Simulation {
             fallbacks: 0,
             contact_violations: 0,
             joint_limit_violations: 0,
+            soft_limit_ticks: 0,
+            max_slack: 0.0,
+            last_slack: 0.0,
             contact_bad: false,
             joint_bad: false,
             max_cop: 0.0,
@@ -548,6 +567,37 @@ impl Simulation {
             );
             self.event(st.t, st.step, "solver_failure", msg);
         }
+        // soft limits: log the slack, count the ticks, and mark where a
+        // relaxation starts (with the relaxed limits by name) and ends
+        let slack = out.report.as_ref().map(|r| r.max_slack).unwrap_or(0.0);
+        let relaxed = slack > SLACK_EVENT_THRESHOLD;
+        let was_relaxed = self.last_slack > SLACK_EVENT_THRESHOLD;
+        if relaxed {
+            self.soft_limit_ticks += 1;
+            self.max_slack = self.max_slack.max(slack);
+            if !was_relaxed {
+                let names = out
+                    .report
+                    .as_ref()
+                    .map(|r| {
+                        r.worst_slacks
+                            .iter()
+                            .map(|v| format!("{} by {:.3e}", v.name, v.amount))
+                            .collect::<Vec<_>>()
+                            .join("; ")
+                    })
+                    .unwrap_or_default();
+                self.event(st.t, st.step, "soft_limit_relaxed", names);
+            }
+        } else if was_relaxed {
+            self.event(
+                st.t,
+                st.step,
+                "soft_limit_restored",
+                "every soft limit holds in the plan again".into(),
+            );
+        }
+        self.last_slack = slack;
         if out.fallback {
             self.fallbacks += 1;
             self.event(
@@ -736,6 +786,7 @@ impl Simulation {
             qp_ms: self.last_times.qp * 1e3,
             line_search_ms: self.last_times.line_search * 1e3,
             observer_ms: self.last_observer_ms,
+            max_slack: self.last_slack,
             status: self.last_status,
             iterations: self.last_iters,
             warm: self.last_warm,
@@ -938,6 +989,8 @@ impl Simulation {
             },
             contact_violations: self.contact_violations,
             joint_limit_violations: self.joint_limit_violations,
+            soft_limit_ticks: self.soft_limit_ticks,
+            max_slack_rad: self.max_slack,
             initial_velocity_correction: self.init_correction,
             max_cop_offset_m: self.max_cop,
             mean_iterations: iters / n,
