@@ -316,6 +316,9 @@ fn solve_bad_inputs_exit_2() {
     let mut v = good.clone();
     v["model"]["trunk"]["mass"] = Value::from(-1.0);
     assert_exit(&solve(&v, "mass.json"), 2, &["trunk.mass"]);
+    let mut v = good.clone();
+    v["limits"]["q_soft"] = serde_json::json!(["Hard", {"Soft": {"l1": -1.0, "l2": 0.0}}, "Hard", "Hard", "Hard"]);
+    assert_exit(&solve(&v, "soft.json"), 2, &["limits.q_soft[1]"]);
     // --evaluate needs an initial guess
     let o = xtask(&["solve", "--ocp", good_file.to_str().unwrap(), "--evaluate"]);
     assert_exit(&o, 2, &["initial_guess", "--evaluate"]);
@@ -336,5 +339,38 @@ fn solve_bad_inputs_exit_2() {
     assert!(o.status.success(), "{}", stderr(&o));
     let r: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["status"], "infeasible", "{r}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A soft limit in the instance file: `solve` reports the slack by name, and
+/// the relaxed problem costs less than the hard one.
+#[test]
+fn soft_limit_slack_is_reported() {
+    let dir = scratch("soft");
+    let file = dir.join("t.json");
+    let o = dump("0.05", &file);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut v: Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    // tighten the swing-knee limit so that it binds (see nmpc-core's
+    // tests/agreement.rs, fixture tick_0050_knee_limit)
+    v["limits"]["q_min"][4] = Value::from(0.215);
+    let run = |v: &Value, name: &str| -> Value {
+        let f = dir.join(name);
+        std::fs::write(&f, serde_json::to_string(v).unwrap()).unwrap();
+        let o = xtask(&["solve", "--ocp", f.to_str().unwrap(), "--json"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let hard = run(&v, "hard.json");
+    assert_eq!(hard["max_slack"], 0.0);
+    assert!(hard["worst_slacks"].as_array().unwrap().is_empty());
+    v["limits"]["q_soft"] =
+        serde_json::json!(["Hard", "Hard", "Hard", "Hard", {"Soft": {"l1": 1e-3, "l2": 0.0}}]);
+    let soft = run(&v, "soft.json");
+    assert_eq!(soft["status"], "converged");
+    assert!(soft["max_slack"].as_f64().unwrap() > 1e-4, "{soft}");
+    let name = soft["worst_slacks"][0]["name"].as_str().unwrap();
+    assert!(name.starts_with("q4 lower slack, stage "), "{name}");
+    assert!(soft["cost"].as_f64().unwrap() < hard["cost"].as_f64().unwrap());
     let _ = std::fs::remove_dir_all(&dir);
 }
