@@ -276,6 +276,12 @@ pub fn print_summary(s: &Summary) {
     if let Some(e) = s.disturbance_estimate_rms_error_nm {
         println!("  NDO estimate RMS error (SSP) {e:.3} N m");
     }
+    if s.soft_limit_ticks > 0 {
+        println!(
+            "  soft limits       relaxed in {} ticks, largest slack {:.4} rad (events.csv: soft_limit_relaxed)",
+            s.soft_limit_ticks, s.max_slack_rad
+        );
+    }
     println!(
         "  contact violations {}  joint-limit violations {}  initial |Δθ̇| {:.4} rad/s  max CoP {:.3} m  real-time factor {:.2}",
         s.contact_violations, s.joint_limit_violations, s.initial_velocity_correction, s.max_cop_offset_m, s.real_time_factor

@@ -238,6 +238,9 @@ fn summary_table(primary: &RunResult, companion: Option<&RunResult>) -> String {
     row("joint-limit violations", &|s| {
         s.joint_limit_violations.to_string()
     });
+    row("soft-limit ticks / largest slack [rad]", &|s| {
+        format!("{} / {:.4}", s.soft_limit_ticks, s.max_slack_rad)
+    });
     row("max centre-of-pressure offset [m]", &|s| {
         f3(s.max_cop_offset_m)
     });
