@@ -41,9 +41,8 @@ fn backends() -> Vec<BackendSettings> {
         ..SqpSettings::default()
     };
     let mut v = vec![
-        BackendSettings::Sqp(sqp),
-        // riccati: soft limits not yet supported by its QP (refused with a named error)
-        // BackendSettings::Riccati(sqp),
+        BackendSettings::Sqp(sqp.clone()),
+        BackendSettings::Riccati(sqp),
     ];
     if cfg!(feature = "slsqp") {
         v.push(BackendSettings::Slsqp(SlsqpSettings::default()));
