@@ -13,14 +13,18 @@
 //!   more columns): with the limit inactive, the exact penalty leaves the
 //!   problem unchanged.
 
+use nmpc_core::BackendSettings;
 use walker_sim::{RunOptions, RunResult, Scenario, Simulation};
 
 const HARD: &str = include_str!("../../../scenarios/paper-push-hip-hard.ron");
 const SOFT: &str = include_str!("../../../scenarios/paper-push-hip-soft.ron");
 
-fn run(text: &str, name: &str) -> RunResult {
+fn run(text: &str, name: &str, backend: Option<BackendSettings>) -> RunResult {
     let mut sc = Scenario::from_ron(text, name).unwrap_or_else(|e| panic!("{e}"));
     sc.gait.steps = 3;
+    if let Some(b) = backend {
+        sc.controller.solver = b;
+    }
     Simulation::new(&sc, &RunOptions::default())
         .unwrap_or_else(|e| panic!("{e}"))
         .run(|_, _| {})
@@ -28,8 +32,22 @@ fn run(text: &str, name: &str) -> RunResult {
 
 #[test]
 fn hard_limit_is_infeasible_by_name_soft_limit_keeps_walking() {
-    let hard = run(HARD, "paper-push-hip-hard.ron");
-    let soft = run(SOFT, "paper-push-hip-soft.ron");
+    check(None);
+}
+
+/// The same with the Riccati backend (the scenario's sqp settings).
+#[test]
+fn the_same_with_the_riccati_backend() {
+    let sc = Scenario::from_ron(SOFT, "paper-push-hip-soft.ron").unwrap();
+    let BackendSettings::Sqp(s) = sc.controller.solver else {
+        panic!("the scenario uses sqp")
+    };
+    check(Some(BackendSettings::Riccati(s)));
+}
+
+fn check(backend: Option<BackendSettings>) {
+    let hard = run(HARD, "paper-push-hip-hard.ron", backend.clone());
+    let soft = run(SOFT, "paper-push-hip-soft.ron", backend);
     let push = 1.7;
 
     // hard: infeasible, named, fallback, fall
