@@ -19,6 +19,15 @@
 //! accepted). Clarabel's interior point has no warm start; the SQP iterate is
 //! warm-started instead (the caller shifts it between ticks).
 //!
+//! Exact shortcut (`qp_equality_shortcut`, as the `riccati` backend): the
+//! equality-constrained QP (dynamics rows only) is solved first by a second
+//! clarabel instance; with no cone constraints clarabel's initial point (one
+//! refined KKT solve) already meets its tolerances, so this costs about one
+//! factorization. If that step satisfies every inequality row it is the
+//! solution of the full QP (convexity; the inequality multipliers are zero)
+//! and the full QP is skipped; otherwise the full QP is solved. On the
+//! walking problem the limits are usually inactive.
+//!
 //! Globalization: a backtracking line search on the exact L1 merit
 //! `φ(z) = f(z) + μ (‖d‖₁ + ‖bound violations‖₁)` with `μ > ‖y‖∞` (Armijo
 //! condition on the directional derivative `∇fᵀΔz − μ ·infeasibility`).
@@ -85,6 +94,12 @@ pub struct SqpSettings {
     /// faster with the same iterates and costs (to 1e-9); it is kept on by
     /// default for robustness on harder problems. Ignored by `riccati`.
     pub qp_iterative_refinement: bool,
+    /// Solve the equality-constrained QP (dynamics rows only) first; if its
+    /// step satisfies every inequality row it is the full QP's solution
+    /// (convexity; the inequality multipliers are zero) and the full QP is
+    /// skipped, else the full QP is solved. Default `true`. Ignored by
+    /// `riccati` (which always does this) and by the condensed form.
+    pub qp_equality_shortcut: bool,
     /// Form of the QP given to clarabel. Default `Sparse` (multiple shooting);
     /// `Condensed` eliminates the states (dense, for comparison). Ignored by `riccati`.
     pub qp_form: QpForm,
@@ -115,6 +130,7 @@ impl Default for SqpSettings {
             qp_max_iter: 100,
             qp_tol: 1e-9,
             qp_iterative_refinement: true,
+            qp_equality_shortcut: true,
             qp_form: QpForm::Sparse,
         }
     }
@@ -165,6 +181,12 @@ struct MsQp {
     solver: Option<DefaultSolver<f64>>,
     /// (W1, W2) that `p` was filled with.
     weights: (Mat5, Mat5),
+    /// The dynamics rows of `a` only (the equality-constrained QP).
+    a_eq: CscMatrix<f64>,
+    /// The dynamics rows of `b`.
+    b_eq: Vec<f64>,
+    /// clarabel solver of the equality-constrained QP.
+    eq_solver: Option<DefaultSolver<f64>>,
 }
 
 /// `R` as (row, col, value) entries.
@@ -205,6 +227,9 @@ impl MsQp {
             ],
             solver: None,
             weights: (ocp.w1, ocp.w2),
+            a_eq: CscMatrix::new(10 * np, n, vec![0; n + 1], vec![], vec![]),
+            b_eq: vec![0.0; 10 * np],
+            eq_solver: None,
         };
         qp.fill_p(ocp, reg);
         qp
@@ -356,6 +381,71 @@ impl MsQp {
         solver.solve();
         Ok((solver.solution.status, solver.solution.iterations))
     }
+
+    /// Solve the equality-constrained QP (dynamics rows of `a` only, after
+    /// `fill_a`/`fill_vectors`); returns clarabel's iteration count.
+    fn solve_eq(&mut self, s: &SqpSettings) -> Result<u32, String> {
+        let me = 10 * self.np;
+        let (a, ae) = (&self.a, &mut self.a_eq);
+        ae.colptr.clear();
+        ae.rowval.clear();
+        ae.nzval.clear();
+        ae.colptr.push(0);
+        for c in 0..a.n {
+            for k in a.colptr[c]..a.colptr[c + 1] {
+                if a.rowval[k] < me {
+                    ae.rowval.push(a.rowval[k]);
+                    ae.nzval.push(a.nzval[k]);
+                }
+            }
+            ae.colptr.push(ae.rowval.len());
+        }
+        self.b_eq.copy_from_slice(&self.b[..me]);
+        match &mut self.eq_solver {
+            Some(solver) => {
+                solver
+                    .update_q(&self.q)
+                    .map_err(|e| format!("clarabel update_q: {e:?}"))?;
+                solver
+                    .update_b(&self.b_eq)
+                    .map_err(|e| format!("clarabel update_b: {e:?}"))?;
+                solver
+                    .update_A(&self.a_eq)
+                    .map_err(|e| format!("clarabel update_A: {e:?}"))?;
+            }
+            None => {
+                let solver = DefaultSolver::new(
+                    &self.p,
+                    &self.q,
+                    &self.a_eq,
+                    &self.b_eq,
+                    &[SupportedConeT::ZeroConeT(me)],
+                    clarabel_settings(s),
+                )
+                .map_err(|e| format!("clarabel setup: {e:?}"))?;
+                self.eq_solver = Some(solver);
+            }
+        }
+        let solver = self.eq_solver.as_mut().expect("solver built above");
+        solver.solve();
+        Ok(solver.solution.iterations)
+    }
+
+    /// Whether `dz` satisfies every inequality row of the full QP.
+    fn inequalities_hold(&self, dz: &[f64], r: &mut Vec<f64>) -> bool {
+        let me = 10 * self.np;
+        let (a, m) = (&self.a, self.b.len());
+        r.clear();
+        r.resize(m - me, 0.0);
+        for c in 0..a.n {
+            for k in a.colptr[c]..a.colptr[c + 1] {
+                if a.rowval[k] >= me {
+                    r[a.rowval[k] - me] += a.nzval[k] * dz[c];
+                }
+            }
+        }
+        r.iter().zip(&self.b[me..]).all(|(v, b)| *v <= *b)
+    }
 }
 
 /// A QP subproblem solver of the SQP: given the stage linearizations, the
@@ -474,11 +564,26 @@ pub(crate) fn clarabel_outcome(
     Ok(outcome)
 }
 
+/// `(Δτ, Δx)` of a solution vector `z` of the sparse QP.
+fn write_step(ocp: &Ocp, z: &[f64], step: &mut QpStep) {
+    let nc = ocp.nc();
+    step.du.resize(nc, Vec5::zeros());
+    step.dx.resize(ocp.np(), Vec10::zeros());
+    for i in 0..nc {
+        step.du[i] = Vec5::from_fn(|c, _| z[5 * i + c]);
+    }
+    for j in 0..ocp.np() {
+        step.dx[j] = Vec10::from_fn(|c, _| z[5 * nc + 10 * j + c]);
+    }
+}
+
 /// The clarabel QP subsolver (sparse multiple-shooting form).
 #[derive(Default)]
 pub struct ClarabelQp {
     qp: Option<MsQp>,
     iters: usize,
+    /// inequality-row values of the equality-QP step (scratch)
+    rows: Vec<f64>,
 }
 
 impl QpSubsolver for ClarabelQp {
@@ -503,6 +608,11 @@ impl QpSubsolver for ClarabelQp {
                         qp.solver = None;
                     }
                 }
+                if let Some(sv) = &mut qp.eq_solver {
+                    if sv.update_P(&qp.p).is_err() {
+                        qp.eq_solver = None;
+                    }
+                }
             }
         }
     }
@@ -520,25 +630,39 @@ impl QpSubsolver for ClarabelQp {
         let qp = self.qp.as_mut().expect("ensure() before solve_qp()");
         qp.fill_vectors(ocp, u, x, gaps);
         qp.fill_a(ocp, lin);
+        self.iters = 0;
+        if s.qp_equality_shortcut {
+            match qp.solve_eq(s) {
+                Ok(it) => {
+                    self.iters = it as usize;
+                    let sol = &qp.eq_solver.as_ref().expect("solver").solution;
+                    // only a fully solved QP (not clarabel's AlmostSolved)
+                    if sol.status == SolverStatus::Solved
+                        && clarabel_outcome(sol).is_ok()
+                        && qp.inequalities_hold(&sol.x, &mut self.rows)
+                    {
+                        // the full QP's solution (its inequality multipliers are zero)
+                        write_step(ocp, &sol.x, step);
+                        step.y.clear();
+                        step.y.extend_from_slice(&sol.z);
+                        step.y.resize(qp.b.len(), 0.0);
+                        return QpOutcome::Solved;
+                    }
+                }
+                Err(_) => qp.eq_solver = None,
+            }
+        }
         let it = match qp.solve(s) {
             Ok((_, it)) => it,
             Err(e) => return QpOutcome::Failed(e),
         };
-        self.iters = it as usize;
+        self.iters += it as usize;
         let sol = &qp.solver.as_ref().expect("solver").solution;
         let outcome = match clarabel_outcome(sol) {
             Ok(o) => o,
             Err(o) => return o,
         };
-        let nc = ocp.nc();
-        step.du.resize(nc, Vec5::zeros());
-        step.dx.resize(ocp.np(), Vec10::zeros());
-        for i in 0..nc {
-            step.du[i] = Vec5::from_fn(|c, _| sol.x[5 * i + c]);
-        }
-        for j in 0..ocp.np() {
-            step.dx[j] = Vec10::from_fn(|c, _| sol.x[5 * nc + 10 * j + c]);
-        }
+        write_step(ocp, &sol.x, step);
         step.y.clear();
         step.y.extend_from_slice(&sol.z);
         outcome
@@ -551,6 +675,7 @@ impl QpSubsolver for ClarabelQp {
     fn reset(&mut self) {
         if let Some(q) = &mut self.qp {
             q.solver = None;
+            q.eq_solver = None;
         }
     }
 }

@@ -289,3 +289,56 @@ fn condensed_qp_form_reaches_the_same_optimum_as_the_sparse_form() {
         }
     }
 }
+
+#[test]
+fn equality_shortcut_reaches_the_same_optimum_as_the_full_qp() {
+    for (what, ocp, limit_active) in [
+        ("ssp", common::hold_posture(20, 10, Phase::Ssp), false),
+        ("touchdown", common::across_touchdown(20, 10, 8), false),
+        (
+            "active torque limit",
+            {
+                let mut o = common::hold_posture(15, 8, Phase::Ssp);
+                o.tau_max[0] = 30.0;
+                o
+            },
+            true,
+        ),
+        (
+            "active joint limit",
+            {
+                let mut o = common::hold_posture(15, 8, Phase::Ssp);
+                o.q_min[4] = 0.3;
+                for s in o.stages.iter_mut() {
+                    s.theta_ref[4] = s.theta_ref[3];
+                }
+                o
+            },
+            true,
+        ),
+    ] {
+        let full = SqpSettings {
+            qp_equality_shortcut: false,
+            ..common::sqp_converged()
+        };
+        let (f, it_f) = solve(&ocp, full);
+        let (s, it_s) = solve(&ocp, common::sqp_converged());
+        assert_eq!(f.status, SolveStatus::Converged, "{what}: {f:?}");
+        assert_eq!(s.status, SolveStatus::Converged, "{what}: {s:?}");
+        assert_eq!(f.iterations, s.iterations, "{what}");
+        assert!(
+            (f.cost - s.cost).abs() <= 1e-8 * f.cost.abs().max(1.0),
+            "{what}: {} vs {}",
+            f.cost,
+            s.cost
+        );
+        for (a, b) in it_f.u.iter().zip(&it_s.u) {
+            assert!((a - b).amax() < 1e-5, "{what}: {a} vs {b}");
+        }
+        assert_limits(&ocp, &it_s);
+        // with an active limit some QP must have fallen back to the interior point
+        if limit_active {
+            assert!(s.qp_iterations > 0, "{what}: {s:?}");
+        }
+    }
+}
