@@ -90,9 +90,11 @@ pub struct SqpSettings {
     /// QP feasibility and gap tolerance. Default 1e-9.
     pub qp_tol: f64,
     /// clarabel's iterative refinement of each KKT solve. Default `true`.
-    /// Turning it off made the clarabel QPs of the paper fixtures about 30 %
-    /// faster with the same iterates and costs (to 1e-9); it is kept on by
-    /// default for robustness on harder problems. Ignored by `riccati`.
+    /// Turning it off made the full clarabel QPs of the paper fixtures about
+    /// 30–40 % faster with the same iterates and costs (to 1e-9), but with
+    /// `qp_equality_shortcut` it is slower: refinement is what makes the
+    /// equality QP's initial point exact (0 interior-point iterations instead
+    /// of about 2). Kept on. Ignored by `riccati`.
     pub qp_iterative_refinement: bool,
     /// Solve the equality-constrained QP (dynamics rows only) first; if its
     /// step satisfies every inequality row it is the full QP's solution
