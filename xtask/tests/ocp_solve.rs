@@ -317,7 +317,8 @@ fn solve_bad_inputs_exit_2() {
     v["model"]["trunk"]["mass"] = Value::from(-1.0);
     assert_exit(&solve(&v, "mass.json"), 2, &["trunk.mass"]);
     let mut v = good.clone();
-    v["limits"]["q_soft"] = serde_json::json!(["Hard", {"Soft": {"l1": -1.0, "l2": 0.0}}, "Hard", "Hard", "Hard"]);
+    v["limits"]["q_soft"] =
+        serde_json::json!(["Hard", {"Soft": {"l1": -1.0, "l2": 0.0}}, "Hard", "Hard", "Hard"]);
     assert_exit(&solve(&v, "soft.json"), 2, &["limits.q_soft[1]"]);
     // --evaluate needs an initial guess
     let o = xtask(&["solve", "--ocp", good_file.to_str().unwrap(), "--evaluate"]);
