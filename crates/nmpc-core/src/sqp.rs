@@ -199,6 +199,32 @@ struct MsQp {
     eq_solver: Option<DefaultSolver<f64>>,
 }
 
+/// Solve the QP `(P, q, A, b)` with the cached clarabel `solver`: update its
+/// data in place, or build it on first use (the pattern is fixed).
+#[allow(clippy::ptr_arg)] // clarabel's update_q/update_b take sized vectors
+fn run_clarabel<'s>(
+    solver: &'s mut Option<DefaultSolver<f64>>,
+    (p, q, a, b): (&CscMatrix<f64>, &Vec<f64>, &CscMatrix<f64>, &Vec<f64>),
+    cones: &[SupportedConeT<f64>],
+    s: &SqpSettings,
+) -> Result<&'s DefaultSolver<f64>, String> {
+    if let Some(sv) = solver {
+        sv.update_q(q)
+            .map_err(|e| format!("clarabel update_q: {e:?}"))?;
+        sv.update_b(b)
+            .map_err(|e| format!("clarabel update_b: {e:?}"))?;
+        sv.update_A(a)
+            .map_err(|e| format!("clarabel update_A: {e:?}"))?;
+    } else {
+        let sv = DefaultSolver::new(p, q, a, b, cones, clarabel_settings(s))
+            .map_err(|e| format!("clarabel setup: {e:?}"))?;
+        *solver = Some(sv);
+    }
+    let sv = solver.as_mut().expect("solver built above");
+    sv.solve();
+    Ok(sv)
+}
+
 /// `R` as (row, col, value) entries.
 const R_ENTRIES: [(usize, usize, f64); 9] = [
     (0, 0, 1.0),
@@ -393,33 +419,12 @@ impl MsQp {
 
     /// Solve; returns clarabel's status and iteration count.
     fn solve(&mut self, s: &SqpSettings) -> Result<(SolverStatus, u32), String> {
-        match &mut self.solver {
-            Some(solver) => {
-                solver
-                    .update_q(&self.q)
-                    .map_err(|e| format!("clarabel update_q: {e:?}"))?;
-                solver
-                    .update_b(&self.b)
-                    .map_err(|e| format!("clarabel update_b: {e:?}"))?;
-                solver
-                    .update_A(&self.a)
-                    .map_err(|e| format!("clarabel update_A: {e:?}"))?;
-            }
-            None => {
-                let solver = DefaultSolver::new(
-                    &self.p,
-                    &self.q,
-                    &self.a,
-                    &self.b,
-                    &self.cones,
-                    clarabel_settings(s),
-                )
-                .map_err(|e| format!("clarabel setup: {e:?}"))?;
-                self.solver = Some(solver);
-            }
-        }
-        let solver = self.solver.as_mut().expect("solver built above");
-        solver.solve();
+        let solver = run_clarabel(
+            &mut self.solver,
+            (&self.p, &self.q, &self.a, &self.b),
+            &self.cones,
+            s,
+        )?;
         Ok((solver.solution.status, solver.solution.iterations))
     }
 
@@ -449,33 +454,12 @@ impl MsQp {
         }
         self.b_eq[..me].copy_from_slice(&self.b[..me]);
         self.b_eq[me..].fill(0.0);
-        match &mut self.eq_solver {
-            Some(solver) => {
-                solver
-                    .update_q(&self.q)
-                    .map_err(|e| format!("clarabel update_q: {e:?}"))?;
-                solver
-                    .update_b(&self.b_eq)
-                    .map_err(|e| format!("clarabel update_b: {e:?}"))?;
-                solver
-                    .update_A(&self.a_eq)
-                    .map_err(|e| format!("clarabel update_A: {e:?}"))?;
-            }
-            None => {
-                let solver = DefaultSolver::new(
-                    &self.p,
-                    &self.q,
-                    &self.a_eq,
-                    &self.b_eq,
-                    &[SupportedConeT::ZeroConeT(self.b_eq.len())],
-                    clarabel_settings(s),
-                )
-                .map_err(|e| format!("clarabel setup: {e:?}"))?;
-                self.eq_solver = Some(solver);
-            }
-        }
-        let solver = self.eq_solver.as_mut().expect("solver built above");
-        solver.solve();
+        let solver = run_clarabel(
+            &mut self.eq_solver,
+            (&self.p, &self.q, &self.a_eq, &self.b_eq),
+            &[SupportedConeT::ZeroConeT(self.b_eq.len())],
+            s,
+        )?;
         Ok(solver.solution.iterations)
     }
 

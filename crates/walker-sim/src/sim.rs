@@ -73,6 +73,14 @@ pub fn sample_labels(r: &Reference, step: usize, t: f64) -> traj_gen::RefSample 
     })
 }
 
+/// `name by amount; …` of named violations or slacks, for the event log.
+fn describe(v: &[nmpc_core::Violation]) -> String {
+    v.iter()
+        .map(|v| format!("{} by {:.3e}", v.name, v.amount))
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
 /// A plan whose largest soft-limit slack exceeds this [rad] relaxes a limit
 /// (counted in the summary, marked in the events).
 pub const SLACK_EVENT_THRESHOLD: f64 = 1e-6;
@@ -547,13 +555,7 @@ impl Simulation {
             let worst = out
                 .report
                 .as_ref()
-                .map(|r| {
-                    r.worst_violations
-                        .iter()
-                        .map(|v| format!("{} by {:.3e}", v.name, v.amount))
-                        .collect::<Vec<_>>()
-                        .join("; ")
-                })
+                .map(|r| describe(&r.worst_violations))
                 .unwrap_or_default();
             let msg = format!(
                 "status {} {}{}",
@@ -579,13 +581,7 @@ impl Simulation {
                 let names = out
                     .report
                     .as_ref()
-                    .map(|r| {
-                        r.worst_slacks
-                            .iter()
-                            .map(|v| format!("{} by {:.3e}", v.name, v.amount))
-                            .collect::<Vec<_>>()
-                            .join("; ")
-                    })
+                    .map(|r| describe(&r.worst_slacks))
                     .unwrap_or_default();
                 self.event(st.t, st.step, "soft_limit_relaxed", names);
             }
