@@ -4,7 +4,8 @@
 
 use serde_json::Value;
 use std::collections::BTreeSet;
-use std::process::{Command, Output};
+mod common;
+use common::{stderr, xtask};
 
 /// The seed's initial condition (spec Section 14), θ in degrees.
 const THETA_DEG: [f64; 5] = [1.18, -31.29, 0.0, -10.19, -28.14];
@@ -20,17 +21,6 @@ fn csv(v: &[f64]) -> String {
 fn seed_theta() -> String {
     let rad: Vec<f64> = THETA_DEG.iter().map(|d| d.to_radians()).collect();
     csv(&rad)
-}
-
-fn xtask(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_xtask"))
-        .args(args)
-        .output()
-        .expect("run the xtask binary")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 fn run_json(extra: &[&str]) -> Value {

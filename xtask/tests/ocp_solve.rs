@@ -5,21 +5,13 @@
 use nmpc_core::{Ocp, OcpInstance};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn xtask(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_xtask"))
-        .args(args)
-        .output()
-        .expect("run the xtask binary")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+mod common;
+use common::{scenario, stderr, xtask};
 
 fn paper() -> String {
-    concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/paper.ron").to_string()
+    scenario("paper.ron")
 }
 
 /// A fresh scratch directory for one test.

@@ -3,32 +3,15 @@
 #![allow(missing_docs)]
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
+
+mod common;
+use common::{scenario, stderr, stdout, xtask};
 
 const THETA_DEG: [f64; 5] = [1.18, -31.29, 0.0, -10.19, -28.14];
 
 const HEADER: &str = "t,phase,step,theta1,theta2,theta3,theta4,theta5,\
 thetadot1,thetadot2,thetadot3,thetadot4,thetadot5,\
 thetaddot1,thetaddot2,thetaddot3,thetaddot4,thetaddot5,hip_x,hip_y,tip_x,tip_y";
-
-fn scenario(name: &str) -> String {
-    format!("{}/../scenarios/{name}", env!("CARGO_MANIFEST_DIR"))
-}
-
-fn xtask(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_xtask"))
-        .args(args)
-        .output()
-        .expect("run the xtask binary")
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 /// Write a scenario file into the test's temporary directory.
 fn temp_file(name: &str, text: &str) -> PathBuf {

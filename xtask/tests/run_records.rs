@@ -2,20 +2,9 @@
 //! tick's dumped problem replays to the same result with `xtask solve`.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
-fn xtask() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_xtask"));
-    c.current_dir(root());
-    c
-}
+mod common;
+use common::{root, xtask_at_root as xtask};
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("biped-{name}-{}", std::process::id()));

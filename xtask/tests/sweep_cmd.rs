@@ -2,13 +2,9 @@
 //! runs as rows, and shards merge back into the same table.
 
 use std::path::Path;
-use std::process::Command;
 
-fn xtask() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_xtask"));
-    c.current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap());
-    c
-}
+mod common;
+use common::xtask_at_root as xtask;
 
 fn rows(dir: &Path) -> Vec<serde_json::Value> {
     let v: serde_json::Value =
