@@ -256,8 +256,8 @@ pub fn print_summary(s: &Summary) {
         s.torque_saturation_count
     );
     println!(
-        "  solve [ms]        p50 {:.2}  p95 {:.2}  max {:.2}   failures {}  fallbacks {}  mean iterations {:.2}",
-        s.solve_time_ms.p50, s.solve_time_ms.p95, s.solve_time_ms.max, s.solver_failures, s.fallbacks, s.mean_iterations
+        "  solve [ms]        p50 {:.2}  p95 {:.2}  max {:.2}   failures {}  not converged {}  fallbacks {}  mean iterations {:.2}",
+        s.solve_time_ms.p50, s.solve_time_ms.p95, s.solve_time_ms.max, s.solver_failures, s.solver_not_converged, s.fallbacks, s.mean_iterations
     );
     let t = &s.timing_ms;
     println!(

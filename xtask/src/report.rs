@@ -223,8 +223,11 @@ fn summary_table(primary: &RunResult, companion: Option<&RunResult>) -> String {
         let d = s.solve_time_ms;
         format!("{:.2} / {:.2} / {:.2}", d.p50, d.p95, d.max)
     });
-    row("solver failures / fallbacks", &|s| {
-        format!("{} / {}", s.solver_failures, s.fallbacks)
+    row("solver failures / not converged / fallbacks", &|s| {
+        format!(
+            "{} / {} / {}",
+            s.solver_failures, s.solver_not_converged, s.fallbacks
+        )
     });
     row("mean SQP iterations per tick", &|s| {
         format!("{:.2}", s.mean_iterations)

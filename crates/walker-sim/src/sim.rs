@@ -8,7 +8,7 @@ use biped_model::{
 };
 use ndo::{DisturbanceObserver, Measurement};
 use nmpc_core::prediction::join;
-use nmpc_core::{BackendSettings, HorizonReference, NmpcController, RefPoint};
+use nmpc_core::{BackendSettings, HorizonReference, NmpcController, RefPoint, SolveStatus};
 use serde::Serialize;
 use std::time::Instant;
 use thiserror::Error;
@@ -146,8 +146,10 @@ pub struct Event {
     pub t: f64,
     /// Step index.
     pub step: usize,
-    /// Kind (`touchdown`, `liftoff`, `rephase`, `solver_failure`, `fallback`,
-    /// `saturation`, `contact_violation`, `joint_limit`, `fell`).
+    /// Kind (`touchdown`, `liftoff`, `rephase`, `rephase_failed`,
+    /// `solver_failure`, `solver_not_converged`, `fallback`, `saturation`,
+    /// `contact_violation`, `joint_limit`, `soft_limit_relaxed`,
+    /// `soft_limit_restored`, `fell`).
     pub kind: &'static str,
     /// Details.
     pub detail: String,
@@ -238,6 +240,11 @@ pub struct Summary {
     pub preparation_time_ms: Distribution,
     /// Ticks whose solve was not usable.
     pub solver_failures: usize,
+    /// Ticks whose solve stopped short of convergence with a usable plan
+    /// (`max_iterations`, `time_limit`; each logged as a
+    /// `solver_not_converged` event with its residuals and worst violations).
+    #[serde(default)]
+    pub solver_not_converged: usize,
     /// Ticks that applied a fallback torque.
     pub fallbacks: usize,
     /// Simulated time / wall time.
@@ -303,6 +310,7 @@ pub struct Simulation {
     // statistics
     saturation_count: usize,
     solver_failures: usize,
+    not_converged: usize,
     fallbacks: usize,
     contact_violations: usize,
     joint_limit_violations: usize,
@@ -415,6 +423,7 @@ impl Simulation {
             events: Vec::new(),
             saturation_count: 0,
             solver_failures: 0,
+            not_converged: 0,
             fallbacks: 0,
             contact_violations: 0,
             joint_limit_violations: 0,
@@ -568,6 +577,28 @@ impl Simulation {
                 }
             );
             self.event(st.t, st.step, "solver_failure", msg);
+        } else if matches!(
+            out.status,
+            SolveStatus::MaxIterations | SolveStatus::TimeLimit
+        ) {
+            // usable but not converged: say how far from it, and where
+            self.not_converged += 1;
+            if let Some(r) = out.report.as_ref() {
+                let worst = describe(&r.worst_violations);
+                let msg = format!(
+                    "status {} after {} iterations: KKT residual {:.3e}, max violation {:.3e}{}",
+                    out.status.as_str(),
+                    r.iterations,
+                    r.kkt_residual,
+                    r.max_violation,
+                    if worst.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" worst: {worst}")
+                    }
+                );
+                self.event(st.t, st.step, "solver_not_converged", msg);
+            }
         }
         // soft limits: log the slack, count the ticks, and mark where a
         // relaxation starts (with the relaxed limits by name) and ends
@@ -972,6 +1003,7 @@ impl Simulation {
             preparation_time_ms: Distribution::of(&prep),
             tick_time_ms: Distribution::of(&tick),
             solver_failures: self.solver_failures,
+            solver_not_converged: self.not_converged,
             fallbacks: self.fallbacks,
             real_time_factor: if self.wall > 0.0 {
                 st.t / self.wall

@@ -340,3 +340,42 @@ fn failing_solves_fall_back_to_finite_torques_and_are_counted() {
     // the plant saw the violated joint ranges
     assert!(s.joint_limit_violations > 0);
 }
+
+#[test]
+fn ticks_stopped_short_of_convergence_are_logged_with_their_residuals() {
+    // one SQP iteration per tick in converged mode: most ticks stop at
+    // `max_iterations` with a usable plan; each says so in the events
+    let mut sc = paper(1);
+    let nmpc_core::BackendSettings::Sqp(s) = &mut sc.controller.solver else {
+        panic!("paper.ron uses sqp")
+    };
+    s.max_iter = 1;
+    let mut sim = Simulation::new(&sc, &opts(true, (20, 10))).unwrap();
+    for _ in 0..20 {
+        sim.step();
+    }
+    let r = sim.finish();
+    let capped = r
+        .rows
+        .iter()
+        .filter(|row| row.status == "max_iterations")
+        .count();
+    assert!(capped >= 10, "{capped} of {} ticks", r.rows.len());
+    assert_eq!(r.summary.solver_not_converged, capped);
+    assert_eq!(r.summary.solver_failures, 0);
+    let ev: Vec<&Event> = r
+        .events
+        .iter()
+        .filter(|e| e.kind == "solver_not_converged")
+        .collect();
+    assert_eq!(ev.len(), capped);
+    for e in &ev {
+        assert!(
+            e.detail
+                .starts_with("status max_iterations after 1 iterations: KKT residual "),
+            "{}",
+            e.detail
+        );
+        assert!(e.detail.contains("max violation"), "{}", e.detail);
+    }
+}
