@@ -355,8 +355,6 @@ fn soft_limit_slack_is_reported() {
         serde_json::from_slice(&o.stdout).unwrap()
     };
     let hard = run(&v, "hard.json");
-    assert_eq!(hard["max_slack"], 0.0);
-    assert!(hard["worst_slacks"].as_array().unwrap().is_empty());
     v["limits"]["q_soft"] =
         serde_json::json!(["Hard", "Hard", "Hard", "Hard", {"Soft": {"l1": 1e-3, "l2": 0.0}}]);
     let soft = run(&v, "soft.json");

@@ -113,8 +113,10 @@ pub struct SolveReport {
     pub qp_iterations: usize,
     /// Objective value of the returned iterate.
     pub cost: f64,
-    /// Largest violation of any constraint (limits and, for multiple shooting,
-    /// dynamics continuity) at the returned iterate.
+    /// Largest violation of any hard constraint (torque limits, hard
+    /// relative-angle limits and, for multiple shooting, dynamics continuity)
+    /// at the returned iterate; soft limits are reported as slacks
+    /// (`max_slack`).
     pub max_violation: f64,
     /// Scaled KKT stationarity residual of the returned iterate (NaN if not available).
     pub kkt_residual: f64,

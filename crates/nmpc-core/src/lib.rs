@@ -9,6 +9,9 @@
 //!       τ_min ≤ τ_i ≤ τ_max               i = 1..Nc,   τ_j = τ_Nc for j > Nc
 //! ```
 //!
+//! where any relative-angle group may be soft (`Limits::q_soft`): a slack per
+//! node and an exact L1 (plus optional quadratic) penalty in the objective.
+//!
 //! with `x = (θ, θ̇)` and the nominal model of biped-model. The problem is kept
 //! stage-wise ([`Ocp`], [`StageSpec`], [`StageLinearization`]): each stage has
 //! its own contact phase, impact flag, reference and exact Jacobians

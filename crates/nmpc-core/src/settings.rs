@@ -124,6 +124,7 @@ pub struct Weights {
 /// multiplier of that group's limits, the soft problem has the hard solution
 /// (with `ξ = 0`). The quadratic term alone is not exact.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub enum Softness {
     /// A hard constraint (the default).
     #[default]

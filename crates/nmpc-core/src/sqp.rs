@@ -10,7 +10,11 @@
 //!      q_min − Rθ_j ≤ R Δθ_j ≤ q_max − Rθ_j,   τ_min − τ ≤ Δτ ≤ τ_max − τ
 //! ```
 //!
-//! is solved as a sparse conic problem. The Hessian is Gauss–Newton, which is
+//! is solved as a sparse conic problem. A soft group `k` ([`Ocp::q_soft`])
+//! adds one slack column `ξ_{j,k}` (absolute, not a step) per node, relaxes
+//! that group's rows to `±(RΔθ_j)_k − ξ_{j,k} ≤ b`, adds `ξ ≥ 0`, and puts
+//! `l1 ξ + l2 ξ²` into the objective; the NLP's slack is always the excess
+//! itself, so the iterate carries no slacks. The Hessian is Gauss–Newton, which is
 //! the *exact* Hessian of the (quadratic) objective and drops only the
 //! curvature of the dynamics constraints: `P = blkdiag(2W1, 2W2 ⊕ 0) + εI`
 //! with a small regularization `ε` so that P stays positive definite. The
@@ -29,12 +33,17 @@
 //! walking problem the limits are usually inactive.
 //!
 //! Globalization: a backtracking line search on the exact L1 merit
-//! `φ(z) = f(z) + μ (‖d‖₁ + ‖bound violations‖₁)` with `μ > ‖y‖∞` (Armijo
-//! condition on the directional derivative `∇fᵀΔz − μ ·infeasibility`).
+//! `φ(z) = f(z) + μ (‖d‖₁ + ‖hard bound violations‖₁)` with `μ` above the
+//! largest multiplier of those rows (Armijo condition on the directional
+//! derivative `∇fᵀΔz − μ ·infeasibility`); `f` includes the soft-limit
+//! penalty at the excess, whose model decrease is bounded by convexity as
+//! `P_QP(ξ) − P(z)`.
 //!
-//! Termination, as IPOPT: primal infeasibility (largest defect or bound
+//! Termination, as IPOPT: primal infeasibility (largest defect or hard bound
 //! violation) ≤ `tol_primal`, scaled stationarity `‖∇f + ∇cᵀy‖∞ / s_d ≤ tol_dual`
-//! with `s_d = max(100, ‖y‖₁/m)/100`, and complementarity ≤ `tol_compl`.
+//! with `s_d = max(100, ‖y‖₁/m)/100` (over all rows but `ξ ≥ 0`, whose
+//! multiplier is eliminated from the ξ-stationarity), and complementarity
+//! ≤ `tol_compl`.
 //! The real-time-iteration mode takes `rti_steps` full SQP steps per tick.
 
 use crate::backend::{
@@ -752,7 +761,7 @@ pub struct SqpCore<Q: QpSubsolver> {
     trial_x: Vec<Vec10>,
     trial_gaps: Vec<Vec10>,
     step: QpStep,
-    /// multipliers of all QP rows (dynamics, q bounds, τ bounds)
+    /// multipliers of all QP rows (dynamics, q bounds, τ bounds, ξ ≥ 0)
     y: Vec<f64>,
     y_valid: bool,
     merit_mu: f64,
@@ -806,6 +815,8 @@ impl<Q: QpSubsolver> SqpCore<Q> {
             self.trial_gaps = vec![Vec10::zeros(); np];
             self.y = vec![0.0; m];
             self.y_valid = false;
+            // a preparation made for another problem shape is void
+            self.prepared = None;
         }
         self.qp.ensure(ocp, &self.settings);
         if self.ws.is_none() {
@@ -874,8 +885,12 @@ fn kkt_measures(
             res = res.max(r);
         }
     }
-    let m = y.len().max(1) as f64;
-    let y1: f64 = y.iter().map(|v| v.abs()).sum();
+    // IPOPT's scaling s_d over the multipliers, without those of `ξ ≥ 0`
+    // (eliminated above; they equal l1 wherever a soft limit is inactive and
+    // would loosen the tolerances by the penalty's size)
+    let y_rows = &y[..20 * np + 10 * nc];
+    let m = y_rows.len().max(1) as f64;
+    let y1: f64 = y_rows.iter().map(|v| v.abs()).sum();
     let sd = (100.0f64).max(y1 / m) / 100.0;
     // complementarity: y_i * slack_i on the inequality rows
     let mut compl: f64 = 0.0;

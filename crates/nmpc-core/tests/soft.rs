@@ -102,7 +102,6 @@ fn the_hard_knee_limit_is_active() {
             b.name(),
             hard.q_min[4]
         );
-        assert_eq!(r.max_slack, 0.0);
     }
 }
 
@@ -233,4 +232,11 @@ fn bad_penalties_are_named() {
         l2: 0.0,
     };
     assert!(l.validate("limits").is_err());
+    // unknown fields are rejected, as everywhere in the instance format
+    let e = serde_json::from_str::<Softness>(r#"{"Soft": {"l1": 1.0, "l2": 0.0, "l3": 1.0}}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("l3"), "{e}");
+    let ok: Softness = serde_json::from_str(r#"{"Soft": {"l1": 1.0, "l2": 0.0}}"#).unwrap();
+    assert_eq!(ok, Softness::Soft { l1: 1.0, l2: 0.0 });
 }

@@ -361,6 +361,12 @@ fn equality_shortcut_reaches_the_same_optimum_as_the_full_qp() {
             assert_limits(&ocp, &it_s);
         }
         // with an active limit some QP must have fallen back to the interior point
+        if ocp.has_soft() && limit_active {
+            assert!(
+                s.max_slack > 1e-4,
+                "{what}: the soft limit should be relaxed"
+            );
+        }
         if limit_active {
             assert!(s.qp_iterations > 0, "{what}: {s:?}");
         } else {

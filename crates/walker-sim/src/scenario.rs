@@ -455,7 +455,8 @@ impl Scenario {
         }
         let q = relative_angles(&th);
         let l = &self.controller.limits;
-        for k in 0..5 {
+        // (a soft group may start outside its range: its slack covers it)
+        for k in (0..5).filter(|&k| l.q_soft[k] == nmpc_core::Softness::Hard) {
             if q[k] < l.q_min[k] - 1e-9 || q[k] > l.q_max[k] + 1e-9 {
                 return Err(invalid(
                     origin,

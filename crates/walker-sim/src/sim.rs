@@ -601,30 +601,34 @@ impl Simulation {
             }
         }
         // soft limits: log the slack, count the ticks, and mark where a
-        // relaxation starts (with the relaxed limits by name) and ends
-        let slack = out.report.as_ref().map(|r| r.max_slack).unwrap_or(0.0);
-        let relaxed = slack > SLACK_EVENT_THRESHOLD;
-        let was_relaxed = self.last_slack > SLACK_EVENT_THRESHOLD;
-        if relaxed {
-            self.soft_limit_ticks += 1;
-            self.max_slack = self.max_slack.max(slack);
-            if !was_relaxed {
-                let names = out
-                    .report
-                    .as_ref()
-                    .map(|r| describe(&r.worst_slacks))
-                    .unwrap_or_default();
-                self.event(st.t, st.step, "soft_limit_relaxed", names);
+        // relaxation starts (with the relaxed limits by name) and ends. Only a
+        // plan that is applied counts: a failed tick (fallback torque, or no
+        // report) leaves the slack state as it was.
+        if let Some(r) = out.report.as_ref().filter(|_| !out.fallback) {
+            let slack = r.max_slack;
+            let relaxed = slack > SLACK_EVENT_THRESHOLD;
+            let was_relaxed = self.last_slack > SLACK_EVENT_THRESHOLD;
+            if relaxed {
+                self.soft_limit_ticks += 1;
+                self.max_slack = self.max_slack.max(slack);
+                if !was_relaxed {
+                    self.event(
+                        st.t,
+                        st.step,
+                        "soft_limit_relaxed",
+                        describe(&r.worst_slacks),
+                    );
+                }
+            } else if was_relaxed {
+                self.event(
+                    st.t,
+                    st.step,
+                    "soft_limit_restored",
+                    "every soft limit holds in the plan again".into(),
+                );
             }
-        } else if was_relaxed {
-            self.event(
-                st.t,
-                st.step,
-                "soft_limit_restored",
-                "every soft limit holds in the plan again".into(),
-            );
+            self.last_slack = slack;
         }
-        self.last_slack = slack;
         if out.fallback {
             self.fallbacks += 1;
             self.event(

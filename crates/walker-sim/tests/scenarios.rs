@@ -162,6 +162,53 @@ fn paper_variants_differ_from_paper_only_where_they_say() {
     let mut want = paper.clone();
     want.observer.settings.kind = ObserverKind::Momentum { gain: 50.0 };
     assert_eq!(renamed(load("paper-momentum.ron")), want);
+
+    // the infeasible-push pair: a trunk push, a tighter stance-hip limit,
+    // hard in one file and soft in the other
+    let hard = load("paper-push-hip-hard.ron");
+    let soft = load("paper-push-hip-soft.ron");
+    let mut want = paper.clone();
+    want.plant.pushes = hard.plant.pushes.clone();
+    want.controller.limits.q_min[2] = -0.75;
+    assert_eq!(renamed(hard.clone()), want);
+    want.controller.limits.q_soft[2] = nmpc_core::Softness::Soft {
+        l1: 1000.0,
+        l2: 0.0,
+    };
+    assert_eq!(renamed(soft), want);
+    let [p] = hard.plant.pushes[..] else {
+        panic!("one push")
+    };
+    assert_eq!(p.point, PushPoint::TrunkTop);
+}
+
+#[test]
+fn a_soft_group_may_start_outside_its_range() {
+    // the seed posture has q4 = 0.313 rad; a lower limit of 0.4 rad rejects
+    // it when hard, and is accepted when soft (the slack covers it)
+    let limits = "q_min: (-0.8, 0.05, -1.2, -1.2, 0.05),";
+    error_of(
+        limits,
+        "q_min: (-0.8, 0.05, -1.2, -1.2, 0.4),",
+        &[
+            "`initial_state.theta_deg`",
+            "q4",
+            "violates controller.limits",
+        ],
+    );
+    let text = edited(
+        limits,
+        "q_min: (-0.8, 0.05, -1.2, -1.2, 0.4), q_soft: (Hard, Hard, Hard, Hard, Soft(l1: 10.0, l2: 0.0)),",
+    );
+    let sc = Scenario::from_ron(&text, "soft.ron").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(sc.controller.limits.q_min[4], 0.4);
+    // an invalid penalty is named with the file
+    let bad = edited(
+        limits,
+        "q_min: (-0.8, 0.05, -1.2, -1.2, 0.05), q_soft: (Hard, Hard, Hard, Hard, Soft(l1: -1.0, l2: 0.0)),",
+    );
+    let e = Scenario::from_ron(&bad, "bad.ron").unwrap_err().to_string();
+    assert!(e.starts_with("bad.ron: ") && e.contains("q_soft[4]"), "{e}");
 }
 
 #[test]
