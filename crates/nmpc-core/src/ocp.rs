@@ -268,6 +268,21 @@ impl Ocp {
         self.q_soft.iter().any(|s| s.penalty().is_some())
     }
 
+    /// Is relative-angle group `k` hard?
+    #[inline]
+    pub fn is_hard(&self, k: usize) -> bool {
+        self.q_soft[k] == Softness::Hard
+    }
+
+    /// Are some limits contradictory (`min > max`) so that no point meets
+    /// them? Torque pairs and hard angle pairs; a soft pair is always met by
+    /// a slack of at least half its gap.
+    pub fn has_contradictory_limits(&self) -> bool {
+        (0..5).any(|k| {
+            self.tau_min[k] > self.tau_max[k] || (self.is_hard(k) && self.q_min[k] > self.q_max[k])
+        })
+    }
+
     /// Number of soft groups (slacks per node).
     pub fn n_soft(&self) -> usize {
         self.q_soft.iter().filter(|s| s.penalty().is_some()).count()
@@ -337,7 +352,7 @@ impl Ocp {
         for (j, x) in xs.iter().enumerate() {
             let (th, _) = split(x);
             let q = relative_angles(&th);
-            for k in (0..5).filter(|&k| self.q_soft[k] == Softness::Hard) {
+            for k in (0..5).filter(|&k| self.is_hard(k)) {
                 worst.push(q[k] - self.q_max[k], 2, j + 1, k);
                 worst.push(self.q_min[k] - q[k], 3, j + 1, k);
             }
@@ -370,7 +385,7 @@ impl Ocp {
         }
         for x in xs {
             let q = relative_angles(&split(x).0);
-            for k in (0..5).filter(|&k| self.q_soft[k] == Softness::Hard) {
+            for k in (0..5).filter(|&k| self.is_hard(k)) {
                 upd(q[k] - self.q_max[k]);
                 upd(self.q_min[k] - q[k]);
             }

@@ -63,7 +63,6 @@
 
 use crate::ocp::{Ocp, StageLinearization};
 use crate::prediction::split;
-use crate::settings::Softness;
 use crate::sqp::{QpOutcome, QpStep, QpSubsolver, SqpCore, SqpSettings};
 use crate::{Mat10, Mat10x5, Vec10, Vec5};
 use biped_model::{r_matrix, relative_angles, Mat5};
@@ -886,15 +885,8 @@ impl RiccatiQp {
                 self.bu[i][5 + k] = u[i][k] - ocp.tau_min[k];
             }
         }
-        // contradictory bounds: the QP is infeasible whatever the step (a soft
-        // group's pair can always be met by a large enough slack)
-        for k in 0..5 {
-            let hard_q = ocp.q_soft[k] == Softness::Hard;
-            if (hard_q && ocp.q_min[k] > ocp.q_max[k]) || ocp.tau_min[k] > ocp.tau_max[k] {
-                return false;
-            }
-        }
-        true
+        // contradictory bounds: the QP is infeasible whatever the step
+        !ocp.has_contradictory_limits()
     }
 
     /// With the barrier-free factorization in place: the equality-QP pass,

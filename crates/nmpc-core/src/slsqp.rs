@@ -495,12 +495,8 @@ mod imp {
                     "NLopt rejected the problem setup".into(),
                 ));
             }
-            // contradictory bounds: NLopt would report invalid arguments (a
-            // soft pair with q_min > q_max is still feasible through its slack)
-            let contradictory = (0..5).any(|k| {
-                ocp.tau_min[k] > ocp.tau_max[k]
-                    || (ocp.q_soft[k].penalty().is_none() && ocp.q_min[k] > ocp.q_max[k])
-            });
+            // contradictory bounds: NLopt would report invalid arguments
+            let contradictory = ocp.has_contradictory_limits();
             let mut x: Vec<f64> = it.u.iter().flat_map(|u| u.iter().copied()).collect();
             x.resize(n, 0.0); // slacks
             for k in 0..n {

@@ -51,7 +51,7 @@ use crate::backend::{
 };
 use crate::ocp::{Ocp, StageLinearization};
 use crate::prediction::{split, PredictionWorkspace};
-use crate::settings::{invalid, SettingsError, Softness};
+use crate::settings::{invalid, SettingsError};
 use crate::{Vec10, Vec5};
 use biped_model::{relative_angles, Mat5};
 use clarabel::algebra::CscMatrix;
@@ -865,15 +865,24 @@ fn kkt_measures(
         }
         res = res.max(g.amax());
     }
-    // soft groups: stationarity in ξ, l1 + 2 l2 ξ − y_up − y_lo − y_ξ = 0 with
-    // y_ξ ≥ 0, y_ξ ξ = 0, at the best slack ξ = excess(q). The multiplier y_ξ
-    // of `ξ ≥ 0` is eliminated (its best value is max(0, rest) when ξ = 0 and
-    // 0 when ξ > 0): an interior point leaves `ξ ≥ 0` rows that are weakly
-    // active (l1 = 0, ξ = 0) with y_ξ ≈ ξ ≈ √μ, which must not read as a
-    // dual residual.
-    let mut xi = [0.0f64; 5];
+    // IPOPT's scaling s_d over the multipliers, without those of `ξ ≥ 0`
+    // (eliminated below; they equal l1 wherever a soft limit is inactive and
+    // would loosen the tolerances by the penalty's size)
+    let y_rows = &y[..20 * np + 10 * nc];
+    let m = y_rows.len().max(1) as f64;
+    let y1: f64 = y_rows.iter().map(|v| v.abs()).sum();
+    let sd = (100.0f64).max(y1 / m) / 100.0;
+    // per node: soft groups' stationarity in ξ, l1 + 2 l2 ξ − y_up − y_lo −
+    // y_ξ = 0 with y_ξ ≥ 0, y_ξ ξ = 0, at the best slack ξ = excess(q). The
+    // multiplier y_ξ of `ξ ≥ 0` is eliminated (its best value is max(0, rest)
+    // when ξ = 0 and 0 when ξ > 0): an interior point leaves `ξ ≥ 0` rows
+    // that are weakly active (l1 = 0, ξ = 0) with y_ξ ≈ ξ ≈ √μ, which must
+    // not read as a dual residual. Then complementarity y_i · slack_i of the
+    // q rows (relaxed by ξ for soft groups) and of the torque rows.
+    let mut compl: f64 = 0.0;
     for j in 0..np {
         let q = relative_angles(&split(&x[j]).0);
+        let mut xi = [0.0f64; 5];
         for (k, l1, l2) in ocp.soft_groups() {
             xi[k] = ocp.q_excess(k, q[k]);
             let rest = l1 + 2.0 * l2 * xi[k] - y[q_u + 5 * j + k] - y[q_l + 5 * j + k];
@@ -883,23 +892,6 @@ fn kkt_measures(
                 (-rest).max(0.0)
             };
             res = res.max(r);
-        }
-    }
-    // IPOPT's scaling s_d over the multipliers, without those of `ξ ≥ 0`
-    // (eliminated above; they equal l1 wherever a soft limit is inactive and
-    // would loosen the tolerances by the penalty's size)
-    let y_rows = &y[..20 * np + 10 * nc];
-    let m = y_rows.len().max(1) as f64;
-    let y1: f64 = y_rows.iter().map(|v| v.abs()).sum();
-    let sd = (100.0f64).max(y1 / m) / 100.0;
-    // complementarity: y_i * slack_i on the inequality rows
-    let mut compl: f64 = 0.0;
-    for j in 0..np {
-        let (th, _) = split(&x[j]);
-        let q = relative_angles(&th);
-        xi = [0.0; 5];
-        for (k, _, _) in ocp.soft_groups() {
-            xi[k] = ocp.q_excess(k, q[k]);
         }
         for k in 0..5 {
             compl = compl.max((y[q_u + 5 * j + k] * (ocp.q_max[k] + xi[k] - q[k]).max(0.0)).abs());
@@ -930,7 +922,7 @@ fn infeasibility_l1(ocp: &Ocp, u: &[Vec5], x: &[Vec10], gaps: &[Vec10]) -> f64 {
     for xj in x {
         let (th, _) = split(xj);
         let q = relative_angles(&th);
-        for k in (0..5).filter(|&k| ocp.q_soft[k] == Softness::Hard) {
+        for k in (0..5).filter(|&k| ocp.is_hard(k)) {
             s += (q[k] - ocp.q_max[k]).max(0.0) + (ocp.q_min[k] - q[k]).max(0.0);
         }
     }
@@ -962,7 +954,7 @@ fn merit_multiplier(ocp: &Ocp, y: &[f64]) -> f64 {
         .chain(&y[20 * np..20 * np + 10 * nc])
         .fold(0.0f64, |m, v| m.max(v.abs()));
     for j in 0..np {
-        for k in (0..5).filter(|&k| ocp.q_soft[k] == Softness::Hard) {
+        for k in (0..5).filter(|&k| ocp.is_hard(k)) {
             m = m
                 .max(y[10 * np + 5 * j + k].abs())
                 .max(y[15 * np + 5 * j + k].abs());

@@ -240,3 +240,50 @@ fn bad_penalties_are_named() {
     let ok: Softness = serde_json::from_str(r#"{"Soft": {"l1": 1.0, "l2": 0.0}}"#).unwrap();
     assert_eq!(ok, Softness::Soft { l1: 1.0, l2: 0.0 });
 }
+
+/// A pair with `q_min > q_max` is contradictory when hard (infeasible) but
+/// is met by a slack of at least half its gap when soft. Every backend
+/// reaches the same optimum; `riccati` gets there (cost to 1e-9) but its KKT
+/// residual stalls near 4e-6 with both rows of the pair active, so it stops
+/// at the iteration cap (a usable status), which is all that is asserted.
+#[test]
+fn contradictory_pair_is_infeasible_hard_and_solved_soft() {
+    // a 0.02 rad gap around the stance hip's current angle
+    let mut base = knee();
+    let q2 = relative_angles(&split(&base.x0).0)[2];
+    base.q_min[2] = q2 + 0.01;
+    base.q_max[2] = q2 - 0.01;
+    assert!(base.has_contradictory_limits());
+    let soft_ocp = soft(&base, &[2], 1e2, 0.0);
+    assert!(!soft_ocp.has_contradictory_limits());
+    let mut reference = None;
+    for b in backends() {
+        let (rh, _) = solve(&b, &base);
+        assert_eq!(rh.status, SolveStatus::Infeasible, "{}: {rh:?}", b.name());
+        let (rs, _) = solve(&b, &soft_ocp);
+        if b.name() == "riccati" {
+            assert!(rs.status.is_usable(), "{}: {rs:?}", b.name());
+        } else {
+            assert_eq!(rs.status, SolveStatus::Converged, "{}: {rs:?}", b.name());
+        }
+        assert!(
+            rs.max_slack >= 0.01 - 1e-9,
+            "{}: {}",
+            b.name(),
+            rs.max_slack
+        );
+        assert!(
+            rs.max_violation < 1e-6,
+            "{}: {}",
+            b.name(),
+            rs.max_violation
+        );
+        let c0 = *reference.get_or_insert(rs.cost);
+        assert!(
+            (rs.cost - c0).abs() <= 1e-6 * c0,
+            "{}: cost {} vs sqp {c0}",
+            b.name(),
+            rs.cost
+        );
+    }
+}

@@ -81,6 +81,16 @@ fn describe(v: &[nmpc_core::Violation]) -> String {
         .join("; ")
 }
 
+/// ` worst: …` of a report's named violations, or nothing when there are none.
+fn worst_suffix(r: Option<&nmpc_core::SolveReport>) -> String {
+    match r {
+        Some(r) if !r.worst_violations.is_empty() => {
+            format!(" worst: {}", describe(&r.worst_violations))
+        }
+        _ => String::new(),
+    }
+}
+
 /// A plan whose largest soft-limit slack exceeds this [rad] relaxes a limit
 /// (counted in the summary, marked in the events).
 pub const SLACK_EVENT_THRESHOLD: f64 = 1e-6;
@@ -126,8 +136,9 @@ pub struct LogRow {
     pub line_search_ms: f64,
     /// Observer updates over the control period [ms].
     pub observer_ms: f64,
-    /// Largest slack of the soft relative-angle limits in the tick's plan
-    /// [rad] (0 when every limit is hard or none is relaxed).
+    /// Largest slack of the soft relative-angle limits in the last applied
+    /// plan [rad] (0 when every limit is hard or none is relaxed; a failed
+    /// tick, which applies the fallback, keeps the previous value).
     pub max_slack: f64,
     /// Solve status.
     pub status: &'static str,
@@ -561,20 +572,11 @@ impl Simulation {
                     instance: self.controller.ocp().to_instance(None),
                 });
             }
-            let worst = out
-                .report
-                .as_ref()
-                .map(|r| describe(&r.worst_violations))
-                .unwrap_or_default();
             let msg = format!(
                 "status {} {}{}",
                 out.status.as_str(),
                 out.error.clone().unwrap_or_default(),
-                if worst.is_empty() {
-                    String::new()
-                } else {
-                    format!(" worst: {worst}")
-                }
+                worst_suffix(out.report.as_ref())
             );
             self.event(st.t, st.step, "solver_failure", msg);
         } else if matches!(
@@ -584,18 +586,13 @@ impl Simulation {
             // usable but not converged: say how far from it, and where
             self.not_converged += 1;
             if let Some(r) = out.report.as_ref() {
-                let worst = describe(&r.worst_violations);
                 let msg = format!(
                     "status {} after {} iterations: KKT residual {:.3e}, max violation {:.3e}{}",
                     out.status.as_str(),
                     r.iterations,
                     r.kkt_residual,
                     r.max_violation,
-                    if worst.is_empty() {
-                        String::new()
-                    } else {
-                        format!(" worst: {worst}")
-                    }
+                    worst_suffix(Some(r))
                 );
                 self.event(st.t, st.step, "solver_not_converged", msg);
             }
