@@ -59,8 +59,8 @@ use biped_model::{BipedModel, Phase};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode};
 use nmpc_core::prediction::{join, PredictionWorkspace};
 use nmpc_core::{
-    BackendSettings, Iterate, NmpcController, NmpcSettings, Ocp, SqpMode, SqpSettings,
-    StageLinearization, Vec10,
+    BackendSettings, Iterate, NmpcController, NmpcSettings, Ocp, Preparation, SqpMode, SqpSettings,
+    StageLinearization, TickInput, Vec10,
 };
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -176,6 +176,9 @@ struct Replay<'a> {
     prepare: bool,
     ctrl: NmpcController,
     next: usize,
+    /// The preparation made for the next tick, handed back to it (the
+    /// controller uses it only if that tick has its step and phase).
+    preparation: Option<Preparation>,
 }
 
 impl<'a> Replay<'a> {
@@ -200,6 +203,7 @@ impl<'a> Replay<'a> {
             prepare,
             ctrl,
             next: 0,
+            preparation: None,
         };
         r.tick();
         r
@@ -214,20 +218,25 @@ impl<'a> Replay<'a> {
         let tk = &self.rec.ticks[k];
         let adapter = ReferenceAdapter(&tk.reference);
         let start = Instant::now();
-        let out = self.ctrl.control(
-            black_box(tk.t),
-            tk.step,
-            tk.phase,
-            black_box(&tk.x0),
-            &adapter,
-        );
+        let input = TickInput {
+            t: tk.t,
+            step: tk.step,
+            phase: tk.phase,
+            x0: tk.x0,
+        };
+        let prep = self.preparation.take();
+        let out = self.ctrl.control(black_box(&input), prep, &adapter);
         let elapsed = start.elapsed();
         if self.prepare {
             // as the closed loop: prepare the next tick from the prediction
             let tc = self.rec.control_period;
-            if let Some(xp) = self.ctrl.predicted_state(tc) {
-                self.ctrl
-                    .prepare(tk.t + tc, tk.step, tk.phase, &xp, &adapter);
+            if let Some(x0) = self.ctrl.predicted_state(tc) {
+                let next = TickInput {
+                    t: tk.t + tc,
+                    x0,
+                    ..input
+                };
+                self.preparation = self.ctrl.prepare(&next, &adapter);
             }
         }
         self.next = k + 1;

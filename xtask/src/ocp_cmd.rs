@@ -5,7 +5,7 @@
 //! The closed loop is stepped tick by tick up to the first control tick whose
 //! time is at or after `--at` (ticks are every `simulation.control_period`,
 //! plus an event-triggered tick at each touchdown). The problem of that tick
-//! is built with [`NmpcController::build_ocp`] from exactly what the
+//! is built with [`NmpcController::ocp_for`] from exactly what the
 //! controller receives at that tick — time, step, contact phase, measured
 //! state and the (re-phased) reference — and the scenario's controller
 //! settings and nominal model. The stages and `tau_ref` depend only on these,
@@ -18,7 +18,6 @@
 use crate::walk_cmd::{backend_by_name, load_scenario};
 use crate::CmdError;
 use biped_model::{BipedModel, Phase};
-use nmpc_core::prediction::join;
 use nmpc_core::NmpcController;
 use std::path::PathBuf;
 use walker_sim::{ReferenceAdapter, RunOptions, Simulation};
@@ -95,7 +94,11 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     let t_tick = loop {
         if sim.finished() {
             let t_now = sim.plant().state().t;
-            if let Some(e) = sim.events().iter().find(|e| e.kind == "fell") {
+            if let Some(e) = sim
+                .events()
+                .iter()
+                .find(|e| e.kind == walker_sim::EventKind::Fell)
+            {
                 return Err(CmdError::failed(format!(
                     "the robot fell at t = {:.4} s (step {}) before a control tick at or after --at {t_at} s: {}",
                     e.t, e.step, e.detail
@@ -112,29 +115,26 @@ pub fn run(args: Args) -> Result<(), CmdError> {
         }
         sim.step();
     };
-    // the controller's problem of this tick, from the tick's inputs
-    let st = *sim.plant().state();
-    let x0 = join(&st.theta, &st.thetadot);
-    let mut settings = sim.scenario().controller.clone();
-    if let Some((np, nc)) = horizon {
-        settings.horizon.np = np;
-        settings.horizon.nc = nc;
-        settings
-            .validate()
-            .map_err(|e| CmdError::usage(format!("--horizon: {e}")))?;
-    }
-    let nominal = BipedModel::new(sim.scenario().model)
-        .map_err(|e| CmdError::failed(format!("nominal model: {e}")))?;
-    let mut builder = NmpcController::new(nominal, settings)
-        .map_err(|e| CmdError::failed(format!("controller: {e}")))?;
-    builder.build_ocp(
-        st.t,
-        st.step,
-        st.phase,
-        &x0,
-        &ReferenceAdapter(sim.reference()),
-    );
-    let ocp = builder.ocp().clone();
+    // the controller's problem of this tick, from the tick's inputs; another
+    // horizon needs a controller of that shape (the closed loop keeps the
+    // scenario's)
+    let input = sim.tick_input();
+    let ocp = match horizon {
+        None => sim.law().ocp_for(&input),
+        Some((np, nc)) => {
+            let mut settings = sim.scenario().controller.clone();
+            settings.horizon.np = np;
+            settings.horizon.nc = nc;
+            settings
+                .validate()
+                .map_err(|e| CmdError::usage(format!("--horizon: {e}")))?;
+            let nominal = BipedModel::new(sim.scenario().model)
+                .map_err(|e| CmdError::failed(format!("nominal model: {e}")))?;
+            NmpcController::new(nominal, settings)
+                .map_err(|e| CmdError::failed(format!("controller: {e}")))?
+                .ocp_for(&input, &ReferenceAdapter(sim.reference()))
+        }
+    };
     let inst = ocp.to_instance(None);
     // run the tick itself (for the report, and to cross-check the problem)
     sim.step();

@@ -296,7 +296,7 @@ mod tests {
     fn log_header_and_rows_have_the_same_columns() {
         let row = walker_sim::LogRow {
             t: 0.5,
-            phase: "ssp",
+            phase: biped_model::Phase::Ssp,
             step: 1,
             theta: [0.1; 5],
             thetadot: [0.2; 5],
@@ -315,7 +315,7 @@ mod tests {
             line_search_ms: 0.2,
             observer_ms: 0.01,
             max_slack: 0.25,
-            status: "converged",
+            status: nmpc_core::SolveStatus::Converged,
             iterations: 2,
             warm: true,
             fallback: false,

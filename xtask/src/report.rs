@@ -46,7 +46,11 @@ pub fn frames(r: &RunResult) -> std::io::Result<Vec<[f64; 14]>> {
             [
                 row.t,
                 row.step as f64,
-                if row.phase == "dsp" { 1.0 } else { 0.0 },
+                if row.phase == biped_model::Phase::Dsp {
+                    1.0
+                } else {
+                    0.0
+                },
                 x0,
                 x0 + p.knee1[0],
                 p.knee1[1],
@@ -180,8 +184,8 @@ fn summary_table(primary: &RunResult, companion: Option<&RunResult>) -> String {
     row("status", &|s| {
         format!(
             "<span class=\"st-{}\">{}</span>",
-            esc(&s.status),
-            esc(&s.status)
+            esc(s.status.as_str()),
+            esc(s.status.as_str())
         )
     });
     if runs.iter().any(|s| s.fall_reason.is_some()) {
@@ -536,7 +540,7 @@ pub fn html(
             "<tr><td class=\"n\">{:.4}</td><td class=\"n\">{}</td><td>{}</td><td>{}</td></tr>",
             e.t,
             e.step,
-            esc(e.kind),
+            esc(e.kind.as_str()),
             esc(&e.detail)
         );
     }
@@ -601,7 +605,7 @@ pub(crate) mod tests {
     }
 
     /// Rows with the given phases, 10 ms apart (copies of a real row).
-    pub(crate) fn synthetic_rows(phases: &[&'static str]) -> Vec<LogRow> {
+    pub(crate) fn synthetic_rows(phases: &[biped_model::Phase]) -> Vec<LogRow> {
         let template = one_step_runs().0.rows[0].clone();
         phases
             .iter()
@@ -653,7 +657,7 @@ pub(crate) mod tests {
     #[test]
     fn frames_are_decimated_and_keep_both_ends() {
         let (with, _) = one_step_runs();
-        let mut rows = synthetic_rows(&["ssp"; 4001]);
+        let mut rows = synthetic_rows(&[biped_model::Phase::Ssp; 4001]);
         rows[4000].t = 99.0;
         let r = RunResult {
             rows,

@@ -259,7 +259,7 @@ fn run_combo(c: &Combo, quick: bool) -> Row {
     };
     let r = sim.run(|_, _| {});
     let s = &r.summary;
-    row.status = s.status.clone();
+    row.status = s.status.to_string();
     row.steps = s.steps_completed;
     row.rms_deg = s.rms_tracking_error_deg_all;
     row.max_deg = s.max_tracking_error_deg;

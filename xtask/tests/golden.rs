@@ -159,7 +159,11 @@ fn paper_without_observer_walk_is_unchanged() {
 
 #[test]
 fn paper_push_riccati_rti_walk_is_unchanged() {
-    walk_case("paper-push-riccati-rti", "paper-push.ron", Some("riccati-rti"));
+    walk_case(
+        "paper-push-riccati-rti",
+        "paper-push.ron",
+        Some("riccati-rti"),
+    );
 }
 
 #[test]

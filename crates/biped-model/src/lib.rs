@@ -84,6 +84,12 @@ impl Phase {
     }
 }
 
+impl std::fmt::Display for Phase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// The relative-angle map `q = R θ` (spec Section 6).
 pub fn r_matrix() -> Mat5 {
     Mat5::from_row_slice(&[

@@ -47,7 +47,10 @@ pub use backend::{
     BackendSettings, Iterate, OptimizerBackend, PhaseTimes, SolveError, SolveReport, SolveStatus,
     Violation,
 };
-pub use controller::{ControlOutput, ControllerError, HorizonReference, NmpcController, RefPoint};
+pub use controller::{
+    torque_reference, ControlOutput, ControllerError, HorizonReference, NmpcController,
+    Preparation, RefPoint, TickInput,
+};
 pub use ocp::{Ocp, OcpInstance, StageInstance, StageLinearization, StageSpec, OCP_SCHEMA};
 pub use riccati::RiccatiBackend;
 pub use settings::{

@@ -13,7 +13,10 @@
 //! lift-off at the scheduled time, or early when λ_y ≤ 0
 //! ```
 //!
-//! The observer runs at the sensor rate; the NMPC at the control rate. The
+//! The controller is `biped-control`'s [`biped_control::ControlLaw`] (NMPC,
+//! observer compensation, saturation, re-phasing, leg switch): this crate
+//! only simulates the plant and calls it. The observer runs at the sensor
+//! rate; the NMPC at the control rate. The
 //! true lumped disturbance logged as `td_true` is what the nominal model does
 //! not explain: `D̄θ̈ + H̄ + Ḡ − Rᵀτ − Jᵀλ` (friction, pushes and parameter
 //! mismatch together). Physical checks (normal forces, friction cones,
@@ -23,16 +26,19 @@
 //! threads, fixed-order arithmetic. This crate reads no files: scenarios are
 //! parsed from text ([`Scenario::from_ron`]) and results are returned in memory.
 
+mod checks;
+mod log;
 mod plant;
 mod scenario;
 mod sim;
+mod stats;
 
+pub use biped_control::{sample_labels, ReferenceAdapter};
+pub use log::{Event, EventKind, LogRow};
 pub use plant::{Plant, PlantError, PlantEvent, PlantOutputs, PlantState};
 pub use scenario::{
     FallSettings, FrictionKind, FrictionSettings, Mismatch, ObserverConfig, PlantSettings, Push,
     PushPoint, Scenario, ScenarioError, SimSettings,
 };
-pub use sim::{
-    Distribution, Event, LogRow, ReferenceAdapter, RunOptions, RunResult, SimError, Simulation,
-    Summary,
-};
+pub use sim::{FailedTick, RunOptions, RunResult, SimError, Simulation, SLACK_EVENT_THRESHOLD};
+pub use stats::{Distribution, PhaseTiming, RunStatus, Summary};

@@ -7,7 +7,10 @@
 
 use biped_model::relative_angles;
 use nmpc_core::WeightMatrix;
-use walker_sim::{Event, LogRow, Push, PushPoint, RunOptions, RunResult, Scenario, Simulation};
+use walker_sim::{
+    Event, EventKind, LogRow, Push, PushPoint, RunOptions, RunResult, RunStatus, Scenario,
+    Simulation,
+};
 
 const PAPER: &str = include_str!("../../../scenarios/paper.ron");
 
@@ -47,7 +50,11 @@ fn number_after(detail: &str, key: &str) -> f64 {
 
 /// Every touchdown of a run: on the ground, not gaining energy, pushing up.
 fn check_touchdowns(r: &RunResult) -> usize {
-    let tds: Vec<&Event> = r.events.iter().filter(|e| e.kind == "touchdown").collect();
+    let tds: Vec<&Event> = r
+        .events
+        .iter()
+        .filter(|e| e.kind == EventKind::Touchdown)
+        .collect();
     for e in &tds {
         let residual = number_after(&e.detail, "residual height ");
         assert!(
@@ -84,7 +91,12 @@ fn ndo_reduces_the_tracking_error_at_the_paper_weights() {
         (a.join().unwrap(), b.join().unwrap())
     });
     for r in [&with, &without] {
-        assert_eq!(r.summary.status, "completed", "{:?}", r.summary.fall_reason);
+        assert_eq!(
+            r.summary.status,
+            RunStatus::Completed,
+            "{:?}",
+            r.summary.fall_reason
+        );
         assert_eq!(check_touchdowns(r), 1);
     }
     assert!(with.summary.ndo && !without.summary.ndo);
@@ -113,7 +125,12 @@ fn ndo_reduces_the_tracking_error_over_two_steps() {
         (a.join().unwrap(), b.join().unwrap())
     });
     for r in [&with, &without] {
-        assert_eq!(r.summary.status, "completed", "{:?}", r.summary.fall_reason);
+        assert_eq!(
+            r.summary.status,
+            RunStatus::Completed,
+            "{:?}",
+            r.summary.fall_reason
+        );
         assert_eq!(r.summary.steps_completed, 2);
         assert_eq!(check_touchdowns(r), 2);
         assert_eq!(r.summary.solver_failures, 0);
@@ -205,12 +222,18 @@ fn the_same_scenario_gives_bit_identical_logs() {
 /// row computed before it kept.
 fn check_fall(r: &RunResult, control_period: f64) -> &Event {
     let s = &r.summary;
-    assert_eq!(s.status, "fell");
+    assert_eq!(s.status, RunStatus::Fell);
     let reason = s.fall_reason.as_deref().expect("a fall has a reason");
     let last = r.events.last().unwrap();
-    assert_eq!(last.kind, "fell");
+    assert_eq!(last.kind, EventKind::Fell);
     assert_eq!(last.detail, reason);
-    assert_eq!(r.events.iter().filter(|e| e.kind == "fell").count(), 1);
+    assert_eq!(
+        r.events
+            .iter()
+            .filter(|e| e.kind == EventKind::Fell)
+            .count(),
+        1
+    );
     // the run ends at the fall time
     assert_eq!(s.sim_time_s, last.t);
     // rows: one per tick from t = 0 up to the tick in which it fell
@@ -308,7 +331,7 @@ fn failing_solves_fall_back_to_finite_torques_and_are_counted() {
     for row in &r.rows {
         assert_eq!(
             (row.status, row.fallback),
-            ("infeasible", true),
+            (nmpc_core::SolveStatus::Infeasible, true),
             "t = {}",
             row.t
         );
@@ -320,7 +343,7 @@ fn failing_solves_fall_back_to_finite_torques_and_are_counted() {
     let failures: Vec<&Event> = r
         .events
         .iter()
-        .filter(|e| e.kind == "solver_failure")
+        .filter(|e| e.kind == EventKind::SolverFailure)
         .collect();
     assert_eq!(failures.len(), s.solver_failures);
     assert!(
@@ -334,7 +357,10 @@ fn failing_solves_fall_back_to_finite_torques_and_are_counted() {
         failures[0].detail
     );
     assert_eq!(
-        r.events.iter().filter(|e| e.kind == "fallback").count(),
+        r.events
+            .iter()
+            .filter(|e| e.kind == EventKind::Fallback)
+            .count(),
         s.fallbacks
     );
     // the plant saw the violated joint ranges
@@ -358,7 +384,7 @@ fn ticks_stopped_short_of_convergence_are_logged_with_their_residuals() {
     let capped = r
         .rows
         .iter()
-        .filter(|row| row.status == "max_iterations")
+        .filter(|row| row.status == nmpc_core::SolveStatus::MaxIterations)
         .count();
     assert!(capped >= 10, "{capped} of {} ticks", r.rows.len());
     assert_eq!(r.summary.solver_not_converged, capped);
@@ -366,7 +392,7 @@ fn ticks_stopped_short_of_convergence_are_logged_with_their_residuals() {
     let ev: Vec<&Event> = r
         .events
         .iter()
-        .filter(|e| e.kind == "solver_not_converged")
+        .filter(|e| e.kind == EventKind::SolverNotConverged)
         .collect();
     assert_eq!(ev.len(), capped);
     for e in &ev {

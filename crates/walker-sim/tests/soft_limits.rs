@@ -14,7 +14,7 @@
 //!   problem unchanged.
 
 use nmpc_core::BackendSettings;
-use walker_sim::{RunOptions, RunResult, Scenario, Simulation};
+use walker_sim::{EventKind, RunOptions, RunResult, RunStatus, Scenario, Simulation};
 
 const HARD: &str = include_str!("../../../scenarios/paper-push-hip-hard.ron");
 const SOFT: &str = include_str!("../../../scenarios/paper-push-hip-soft.ron");
@@ -54,7 +54,7 @@ fn check(backend: Option<BackendSettings>) {
     let failures: Vec<_> = hard
         .events
         .iter()
-        .filter(|e| e.kind == "solver_failure")
+        .filter(|e| e.kind == EventKind::SolverFailure)
         .collect();
     assert!(!failures.is_empty(), "the hard problem should fail");
     assert!(failures.iter().all(|e| e.t > push));
@@ -65,11 +65,16 @@ fn check(backend: Option<BackendSettings>) {
         "{failures:?}"
     );
     assert!(hard.summary.fallbacks > 0);
-    assert_eq!(hard.summary.status, "fell", "{:?}", hard.summary);
+    assert_eq!(hard.summary.status, RunStatus::Fell, "{:?}", hard.summary);
 
     // soft: no failure, slack logged and named, walks every step
     assert_eq!(soft.summary.solver_failures, 0, "{:?}", soft.events);
-    assert_eq!(soft.summary.status, "completed", "{:?}", soft.summary);
+    assert_eq!(
+        soft.summary.status,
+        RunStatus::Completed,
+        "{:?}",
+        soft.summary
+    );
     assert_eq!(soft.summary.steps_completed, 3);
     assert!(soft.summary.soft_limit_ticks >= 1);
     assert!(
@@ -80,7 +85,7 @@ fn check(backend: Option<BackendSettings>) {
     let relaxed: Vec<_> = soft
         .events
         .iter()
-        .filter(|e| e.kind == "soft_limit_relaxed")
+        .filter(|e| e.kind == EventKind::SoftLimitRelaxed)
         .collect();
     assert!(
         !relaxed.is_empty() && relaxed.iter().all(|e| e.t > push),
@@ -92,7 +97,10 @@ fn check(backend: Option<BackendSettings>) {
     );
     let logged = soft.rows.iter().map(|r| r.max_slack).fold(0.0, f64::max);
     assert_eq!(logged, soft.summary.max_slack_rad);
-    assert!(soft.events.iter().any(|e| e.kind == "soft_limit_restored"));
+    assert!(soft
+        .events
+        .iter()
+        .any(|e| e.kind == EventKind::SoftLimitRestored));
 
     // before the push the two runs are the same (to rounding)
     let before = |r: &RunResult| {

@@ -2,6 +2,7 @@
 //! paper gait, the shifted previous solution needs no more SQP iterations
 //! than a cold start of the very same problem; and a failure does not stick.
 
+use biped_model::Phase;
 use nmpc_core::{Iterate, OptimizerBackend, SolveStatus, SqpBackend, SqpSettings};
 use walker_sim::{RunOptions, Scenario, Simulation};
 
@@ -28,7 +29,7 @@ fn warm_start_needs_no_more_iterations_than_cold_on_a_steady_gait() {
         sim.step();
         let row = sim.rows().last().unwrap().clone();
         // steady single support, away from lift-off and touchdown
-        if row.t < 0.2 || row.phase != "ssp" || !row.warm {
+        if row.t < 0.2 || row.phase != Phase::Ssp || !row.warm {
             continue;
         }
         let ocp = sim.controller().ocp().clone();
@@ -41,7 +42,12 @@ fn warm_start_needs_no_more_iterations_than_cold_on_a_steady_gait() {
             "cold solve at t = {}",
             row.t
         );
-        assert_eq!(row.status, "converged", "warm solve at t = {}", row.t);
+        assert_eq!(
+            row.status,
+            SolveStatus::Converged,
+            "warm solve at t = {}",
+            row.t
+        );
         warm_sum += row.iterations;
         cold_sum += r.iterations;
         n += 1;

@@ -1,0 +1,254 @@
+//! [`ControlLaw`]: the whole controller of the walking loop.
+
+use crate::reference::ReferenceAdapter;
+use biped_model::{actuator_to_generalized, generalized_to_actuator, BipedModel, Phase, Vec5};
+use ndo::{DisturbanceObserver, Measurement, NdoError, ObserverSettings};
+use nmpc_core::{
+    ControlOutput, ControllerError, NmpcController, NmpcSettings, Ocp, Preparation, TickInput,
+};
+use thiserror::Error;
+use traj_gen::{GaitError, Reference};
+
+/// Settings of the control law.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LawSettings {
+    /// The NMPC (horizon, weights, limits, backend).
+    pub nmpc: NmpcSettings,
+    /// The disturbance observer.
+    pub observer: ObserverSettings,
+    /// Feed the estimate back (`τ = sat(τ_NMPC − R⁻ᵀ T̂_d)`); when false the
+    /// observer still runs, but `τ = sat(τ_NMPC)`.
+    pub observer_feedback: bool,
+    /// Control period `T_c` [s]: the real-time-iteration preparation is made
+    /// for the tick `T_c` after the current one.
+    pub control_period: f64,
+}
+
+/// A control law that cannot be built.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum LawError {
+    /// The NMPC settings or backend.
+    #[error(transparent)]
+    Controller(#[from] ControllerError),
+    /// The observer settings or its initial measurement.
+    #[error(transparent)]
+    Observer(#[from] NdoError),
+    /// The control period.
+    #[error("control_period: must be finite and > 0 s, got {0}")]
+    ControlPeriod(f64),
+}
+
+/// What one control tick produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TickOutcome {
+    /// The NMPC's output: `tau` is `τ_NMPC` (finite, within the limits),
+    /// with the solve's status and report.
+    pub control: ControlOutput,
+    /// Wall time of the real-time-iteration preparation made for the next
+    /// tick [s] (0 when the backend or mode has none).
+    pub preparation_time_s: f64,
+}
+
+/// The applied actuator torque of one sensor period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Actuation {
+    /// `τ = sat(τ_NMPC − R⁻ᵀ T̂_d)` [N m].
+    pub tau: Vec5,
+    /// Whether at least one actuator was saturated.
+    pub saturated: bool,
+}
+
+/// What the sensors saw over one sensor period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SensorEvent {
+    /// The plant integrated over `dt` in `phase` with the applied torque
+    /// `applied`; the observer integrates with it.
+    Integrated {
+        /// Applied actuator torque over the period [N m].
+        applied: Vec5,
+        /// Contact phase during the period.
+        phase: Phase,
+        /// Sensor period [s].
+        dt: f64,
+    },
+    /// A touchdown and leg switch happened: the measurement is in the new
+    /// labels; the observer relabels its state.
+    LegSwitch,
+}
+
+/// The whole controller of the walking loop: NMPC, disturbance observer
+/// and its compensation, saturation, re-phasing of the reference at the
+/// actual touchdown and the leg switch of the observer and the NMPC
+/// iterate. See the crate documentation for the mathematics and the call
+/// sequence.
+pub struct ControlLaw {
+    controller: NmpcController,
+    observer: DisturbanceObserver,
+    reference: Reference,
+    feedback: bool,
+    control_period: f64,
+    tau_min: Vec5,
+    tau_max: Vec5,
+    tau_nmpc: Vec5,
+    td_hat: Vec5,
+    preparation: Option<Preparation>,
+}
+
+impl ControlLaw {
+    /// Build the law for the nominal `model` and the reference gait
+    /// `reference`; the observer starts from `initial` (zero estimate).
+    ///
+    /// # Errors
+    /// Invalid NMPC or observer settings, an unbuilt backend, a non-finite
+    /// initial measurement, or a control period that is not > 0.
+    pub fn new(
+        model: BipedModel,
+        settings: &LawSettings,
+        reference: Reference,
+        initial: &Measurement,
+    ) -> Result<Self, LawError> {
+        if !(settings.control_period > 0.0 && settings.control_period.is_finite()) {
+            return Err(LawError::ControlPeriod(settings.control_period));
+        }
+        let controller = NmpcController::new(model.clone(), settings.nmpc.clone())?;
+        let mut observer = DisturbanceObserver::new(model, settings.observer)?;
+        observer.reset(initial)?;
+        let limits = &settings.nmpc.limits;
+        Ok(Self {
+            controller,
+            observer,
+            reference,
+            feedback: settings.observer_feedback,
+            control_period: settings.control_period,
+            tau_min: Vec5::from(limits.tau_min),
+            tau_max: Vec5::from(limits.tau_max),
+            tau_nmpc: Vec5::zeros(),
+            td_hat: Vec5::zeros(),
+            preparation: None,
+        })
+    }
+
+    /// One control tick at the measured state `input`: the NMPC solve (the
+    /// feedback phase of the preparation made at the previous tick, when
+    /// this is the tick it was made for), then the real-time-iteration
+    /// preparation of the next regular tick `t + T_c` from the plan's
+    /// prediction. The new `τ_NMPC` is held until the next tick.
+    pub fn tick(&mut self, input: &TickInput) -> TickOutcome {
+        let prep = self.preparation.take();
+        let adapter = ReferenceAdapter(&self.reference);
+        let control = self.controller.control(input, prep, &adapter);
+        self.tau_nmpc = control.tau;
+        // real-time iteration: prepare the next tick from the predicted state
+        // (linearize and factor before the measurement; timed separately)
+        let tc = self.control_period;
+        self.preparation = self.controller.predicted_state(tc).and_then(|x0| {
+            let next = TickInput {
+                t: input.t + tc,
+                x0,
+                ..*input
+            };
+            self.controller.prepare(&next, &adapter)
+        });
+        TickOutcome {
+            control,
+            preparation_time_s: self.preparation.as_ref().map_or(0.0, |p| p.time_s),
+        }
+    }
+
+    /// The actuator torque to apply now: `sat(τ_NMPC − R⁻ᵀ T̂_d)` (without
+    /// the estimate when the feedback is off), clamped to the torque limits.
+    pub fn actuation(&self) -> Actuation {
+        let mut tau = self.tau_nmpc;
+        if self.feedback {
+            tau -= generalized_to_actuator(&self.td_hat);
+        }
+        let mut saturated = false;
+        for k in 0..5 {
+            let c = tau[k].clamp(self.tau_min[k], self.tau_max[k]);
+            if c != tau[k] {
+                saturated = true;
+            }
+            tau[k] = c;
+        }
+        Actuation { tau, saturated }
+    }
+
+    /// The measurement at the end of a sensor period: the observer
+    /// integrates (or relabels its state at a leg switch) and its estimate
+    /// `T̂_d` is updated.
+    ///
+    /// # Errors
+    /// The observer's: a non-finite measurement or torque, or a bad period.
+    pub fn sense(&mut self, meas: &Measurement, event: SensorEvent) -> Result<(), NdoError> {
+        let r = match event {
+            SensorEvent::LegSwitch => self.observer.on_leg_switch(meas),
+            SensorEvent::Integrated { applied, phase, dt } => self
+                .observer
+                .update(
+                    meas,
+                    &actuator_to_generalized(&applied),
+                    &actuator_to_generalized(&self.tau_nmpc),
+                    phase,
+                    dt,
+                )
+                .map(|_| ()),
+        };
+        self.td_hat = self.observer.estimate();
+        r
+    }
+
+    /// The landing foot of `step` touched down at `t` at world x `foot_x`:
+    /// the preparation made for the regular next tick is dropped (the
+    /// touchdown triggers a tick of its own, in the new labels) and the
+    /// reference of the next step is re-phased to start now. `None` after
+    /// the last step (nothing to re-phase).
+    ///
+    /// # Errors
+    /// The re-phasing's (the reference then keeps its planned schedule).
+    pub fn touchdown(&mut self, t: f64, step: usize, foot_x: f64) -> Option<Result<(), GaitError>> {
+        self.preparation = None;
+        if step + 1 < self.reference.steps().len() {
+            Some(self.reference.rephase_touchdown(step, t, foot_x))
+        } else {
+            None
+        }
+    }
+
+    /// The problem the NMPC solves for `input` without a preparation (the
+    /// law is left as it is).
+    pub fn ocp_for(&self, input: &TickInput) -> Ocp {
+        self.controller
+            .ocp_for(input, &ReferenceAdapter(&self.reference))
+    }
+
+    /// The NMPC torque `τ_NMPC` of the last tick [N m].
+    pub fn tau_nmpc(&self) -> Vec5 {
+        self.tau_nmpc
+    }
+
+    /// The observer's estimate `T̂_d` (generalized) [N m].
+    pub fn estimate(&self) -> Vec5 {
+        self.td_hat
+    }
+
+    /// Whether the estimate is fed back.
+    pub fn observer_feedback(&self) -> bool {
+        self.feedback
+    }
+
+    /// The NMPC controller.
+    pub fn controller(&self) -> &NmpcController {
+        &self.controller
+    }
+
+    /// The observer.
+    pub fn observer(&self) -> &DisturbanceObserver {
+        &self.observer
+    }
+
+    /// The reference gait (re-phased as the run goes).
+    pub fn reference(&self) -> &Reference {
+        &self.reference
+    }
+}

@@ -1,0 +1,341 @@
+//! The run's statistics: counters kept while it runs ([`RunStats`]) and the
+//! [`Summary`] computed from them and the log when it ends.
+
+use crate::log::LogRow;
+use biped_model::Phase;
+use serde::{Serialize, Serializer};
+
+/// Percentiles of a distribution [ms].
+#[derive(Debug, Clone, Copy, Serialize, Default, PartialEq)]
+pub struct Distribution {
+    /// Median.
+    pub p50: f64,
+    /// 95th percentile.
+    pub p95: f64,
+    /// Maximum.
+    pub max: f64,
+    /// Mean.
+    pub mean: f64,
+}
+
+impl Distribution {
+    /// From samples (NaN-free).
+    pub fn of(v: &[f64]) -> Self {
+        if v.is_empty() {
+            return Self::default();
+        }
+        let mut s = v.to_vec();
+        s.sort_by(f64::total_cmp);
+        let q = |p: f64| s[((s.len() - 1) as f64 * p).round() as usize];
+        Self {
+            p50: q(0.5),
+            p95: q(0.95),
+            max: s[s.len() - 1],
+            mean: s.iter().sum::<f64>() / s.len() as f64,
+        }
+    }
+}
+
+/// Distributions of the per-phase times of a run [ms].
+#[derive(Debug, Clone, Copy, Serialize, Default, PartialEq)]
+pub struct PhaseTiming {
+    /// Rollouts and stage Jacobians (model, RK4, sensitivities).
+    pub linearize: Distribution,
+    /// QP subproblems (assembly and solve).
+    pub qp: Distribution,
+    /// Merit line search.
+    pub line_search: Distribution,
+    /// Observer updates during the control period.
+    pub observer: Distribution,
+    /// The solve call (feedback phase when prepared).
+    pub total: Distribution,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum RunStatus {
+    /// Every planned step was walked.
+    Completed,
+    /// The robot fell (the summary names the cause).
+    Fell,
+    /// Time ran out before the last step.
+    Incomplete,
+}
+
+impl RunStatus {
+    /// The name used in summary.json (`completed`, `fell`, `incomplete`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RunStatus::Completed => "completed",
+            RunStatus::Fell => "fell",
+            RunStatus::Incomplete => "incomplete",
+        }
+    }
+}
+
+impl std::fmt::Display for RunStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl Serialize for RunStatus {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.as_str())
+    }
+}
+
+/// Summary of a run (`summary.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Backend name.
+    pub backend: String,
+    /// Observer feedback on.
+    pub ndo: bool,
+    /// How the run ended.
+    pub status: RunStatus,
+    /// Why it fell, if it did.
+    pub fall_reason: Option<String>,
+    /// Touchdowns completed.
+    pub steps_completed: usize,
+    /// Steps planned.
+    pub steps_planned: usize,
+    /// Simulated time [s].
+    pub sim_time_s: f64,
+    /// RMS tracking error per joint [deg].
+    pub rms_tracking_error_deg: [f64; 5],
+    /// RMS over all joints [deg].
+    pub rms_tracking_error_deg_all: f64,
+    /// Largest tracking error [deg].
+    pub max_tracking_error_deg: f64,
+    /// Peak |τ| per actuator [N m].
+    pub peak_torque_nm: [f64; 5],
+    /// Plant steps with at least one saturated actuator.
+    pub torque_saturation_count: usize,
+    /// Solve time distribution [ms].
+    pub solve_time_ms: Distribution,
+    /// Compute time per control tick [ms]: solve (feedback) plus the
+    /// preparation made for that tick — the figure to compare backends by.
+    pub tick_time_ms: Distribution,
+    /// Real-time-iteration preparation time distribution [ms] (zeros when the
+    /// backend or mode has no preparation/feedback split).
+    pub preparation_time_ms: Distribution,
+    /// Ticks whose solve was not usable.
+    pub solver_failures: usize,
+    /// Ticks whose solve stopped short of convergence with a usable plan
+    /// (`max_iterations`, `time_limit`; each logged as a
+    /// `solver_not_converged` event with its residuals and worst violations).
+    pub solver_not_converged: usize,
+    /// Ticks that applied a fallback torque.
+    pub fallbacks: usize,
+    /// Simulated time / wall time.
+    pub real_time_factor: f64,
+    /// RMS of (T̂_d − T_d) over the SSP ticks [N m] (null without NDO feedback).
+    pub disturbance_estimate_rms_error_nm: Option<f64>,
+    /// Contact-condition violations (onsets): normal force ≤ 0, outside the
+    /// friction cone, downward landing impulse, swing foot scuffing.
+    pub contact_violations: usize,
+    /// Joint-limit violations of the plant (onsets).
+    pub joint_limit_violations: usize,
+    /// Control ticks whose plan relaxes a soft limit (slack > 1e-6 rad).
+    pub soft_limit_ticks: usize,
+    /// Largest slack of the soft limits over the run [rad].
+    pub max_slack_rad: f64,
+    /// Norm of the projection of the initial rates onto the DSP constraint [rad/s].
+    pub initial_velocity_correction: f64,
+    /// Largest |centre of pressure| implied by the stance ankle torque [m].
+    pub max_cop_offset_m: f64,
+    /// Mean SQP iterations per tick.
+    pub mean_iterations: f64,
+    /// Mean SQP iterations of the ticks that started warm (shifted previous
+    /// solution) and of those that started cold.
+    pub mean_iterations_warm_cold: [f64; 2],
+    /// Per-phase time per tick [ms]: linearization, QP, line search, observer
+    /// (sum over the control period), and the whole solve.
+    pub timing_ms: PhaseTiming,
+    /// Wall time of the run [s].
+    pub wall_time_s: f64,
+}
+
+/// Counters kept while the run goes.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(crate) struct RunStats {
+    /// Plant steps with a saturated actuator.
+    pub saturated_steps: usize,
+    /// Ticks whose solve was not usable.
+    pub solver_failures: usize,
+    /// Usable ticks that stopped short of convergence.
+    pub not_converged: usize,
+    /// Ticks that applied a fallback torque.
+    pub fallbacks: usize,
+    /// Contact-violation onsets.
+    pub contact_violations: usize,
+    /// Joint-limit-violation onsets.
+    pub joint_limit_violations: usize,
+    /// Ticks whose plan relaxes a soft limit.
+    pub soft_limit_ticks: usize,
+    /// Largest soft-limit slack [rad].
+    pub max_slack: f64,
+    /// Largest |centre of pressure| [m].
+    pub max_cop: f64,
+}
+
+/// What the summary says of the run besides the statistics.
+pub(crate) struct RunFacts {
+    pub scenario: String,
+    pub backend: String,
+    pub ndo: bool,
+    pub status: RunStatus,
+    pub fall_reason: Option<String>,
+    pub steps_completed: usize,
+    pub steps_planned: usize,
+    pub sim_time_s: f64,
+    pub wall_time_s: f64,
+    pub initial_velocity_correction: f64,
+}
+
+/// Tracking, torque and estimate figures of the log.
+struct Tracking {
+    rms: [f64; 5],
+    rms_all: f64,
+    max_err: f64,
+    peak: [f64; 5],
+    estimate_rms: Option<f64>,
+}
+
+impl Tracking {
+    fn of(rows: &[LogRow]) -> Self {
+        let n = rows.len().max(1) as f64;
+        let mut sq = [0.0; 5];
+        let mut max_err: f64 = 0.0;
+        let mut peak = [0.0f64; 5];
+        let mut est_sq = 0.0;
+        let mut est_n = 0usize;
+        for r in rows {
+            for k in 0..5 {
+                let e = (r.theta[k] - r.theta_ref[k]).to_degrees();
+                sq[k] += e * e;
+                max_err = max_err.max(e.abs());
+                peak[k] = peak[k].max(r.tau[k].abs());
+            }
+            if r.phase == Phase::Ssp {
+                for k in 0..5 {
+                    let e = r.td_hat[k] - r.td_true[k];
+                    est_sq += e * e;
+                }
+                est_n += 5;
+            }
+        }
+        Self {
+            rms: std::array::from_fn(|k| (sq[k] / n).sqrt()),
+            rms_all: (sq.iter().sum::<f64>() / (5.0 * n)).sqrt(),
+            max_err,
+            peak,
+            estimate_rms: (est_n > 0).then(|| (est_sq / est_n as f64).sqrt()),
+        }
+    }
+}
+
+/// Solve-time and iteration figures of the log.
+struct Timing {
+    solve: Distribution,
+    prep: Distribution,
+    tick: Distribution,
+    mean_iterations: f64,
+    warm_cold: [f64; 2],
+    phases: PhaseTiming,
+}
+
+impl Timing {
+    fn of(rows: &[LogRow]) -> Self {
+        let n = rows.len().max(1) as f64;
+        let (mut solve, mut prep, mut tick) = (Vec::new(), Vec::new(), Vec::new());
+        let mut prev_prep = 0.0;
+        let mut iters = 0.0;
+        let (mut wi, mut wn, mut ci, mut cn) = (0.0, 0usize, 0.0, 0usize);
+        let (mut lin, mut qp, mut ls, mut obs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for r in rows {
+            solve.push(r.solve_ms);
+            prep.push(r.prep_ms);
+            // the preparation logged on a row is for the next tick
+            tick.push(r.solve_ms + prev_prep);
+            prev_prep = r.prep_ms;
+            iters += r.iterations as f64;
+            if r.warm {
+                wi += r.iterations as f64;
+                wn += 1;
+            } else {
+                ci += r.iterations as f64;
+                cn += 1;
+            }
+            lin.push(r.linearize_ms);
+            qp.push(r.qp_ms);
+            ls.push(r.line_search_ms);
+            obs.push(r.observer_ms);
+        }
+        let mean = |s: f64, c: usize| if c > 0 { s / c as f64 } else { f64::NAN };
+        let solve = Distribution::of(&solve);
+        Self {
+            solve,
+            prep: Distribution::of(&prep),
+            tick: Distribution::of(&tick),
+            mean_iterations: iters / n,
+            warm_cold: [mean(wi, wn), mean(ci, cn)],
+            phases: PhaseTiming {
+                linearize: Distribution::of(&lin),
+                qp: Distribution::of(&qp),
+                line_search: Distribution::of(&ls),
+                observer: Distribution::of(&obs),
+                total: solve,
+            },
+        }
+    }
+}
+
+impl RunStats {
+    /// The summary of a run with these counters and this log.
+    pub fn summary(&self, facts: RunFacts, rows: &[LogRow]) -> Summary {
+        let tr = Tracking::of(rows);
+        let ti = Timing::of(rows);
+        Summary {
+            scenario: facts.scenario,
+            backend: facts.backend,
+            ndo: facts.ndo,
+            status: facts.status,
+            fall_reason: facts.fall_reason,
+            steps_completed: facts.steps_completed,
+            steps_planned: facts.steps_planned,
+            sim_time_s: facts.sim_time_s,
+            rms_tracking_error_deg: tr.rms,
+            rms_tracking_error_deg_all: tr.rms_all,
+            max_tracking_error_deg: tr.max_err,
+            peak_torque_nm: tr.peak,
+            torque_saturation_count: self.saturated_steps,
+            solve_time_ms: ti.solve,
+            preparation_time_ms: ti.prep,
+            tick_time_ms: ti.tick,
+            solver_failures: self.solver_failures,
+            solver_not_converged: self.not_converged,
+            fallbacks: self.fallbacks,
+            real_time_factor: if facts.wall_time_s > 0.0 {
+                facts.sim_time_s / facts.wall_time_s
+            } else {
+                f64::NAN
+            },
+            disturbance_estimate_rms_error_nm: tr.estimate_rms.filter(|_| facts.ndo),
+            contact_violations: self.contact_violations,
+            joint_limit_violations: self.joint_limit_violations,
+            soft_limit_ticks: self.soft_limit_ticks,
+            max_slack_rad: self.max_slack,
+            initial_velocity_correction: facts.initial_velocity_correction,
+            max_cop_offset_m: self.max_cop,
+            mean_iterations: ti.mean_iterations,
+            mean_iterations_warm_cold: ti.warm_cold,
+            timing_ms: ti.phases,
+            wall_time_s: facts.wall_time_s,
+        }
+    }
+}
