@@ -148,31 +148,62 @@ pub fn log_cells(row: &walker_sim::LogRow) -> Vec<String> {
     c
 }
 
+/// A CSV writer over `w` (RFC 4180: fields quoted only when they need it,
+/// quotes doubled, `\n` line ends). Every record is given as string fields,
+/// so each value is written exactly as formatted here.
+pub fn csv_writer<W: Write>(w: W) -> csv::Writer<W> {
+    csv::WriterBuilder::new().from_writer(w)
+}
+
+/// Whether a log row is in double support (through `Display`, whatever the
+/// type of `LogRow::phase`).
+pub fn is_dsp(row: &walker_sim::LogRow) -> bool {
+    row.phase.to_string() == biped_model::Phase::Dsp.as_str()
+}
+
+/// Write the rows of log.csv to `w`.
+pub fn write_log_to<W: Write>(w: W, rows: &[walker_sim::LogRow]) -> csv::Result<()> {
+    let mut c = csv_writer(w);
+    c.write_record(log_header())?;
+    for row in rows {
+        c.write_record(log_cells(row))?;
+    }
+    c.flush()?;
+    Ok(())
+}
+
 /// Write log.csv.
 pub fn write_log(path: &Path, r: &RunResult) -> std::io::Result<()> {
-    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
-    writeln!(f, "{}", log_header().join(","))?;
-    for row in &r.rows {
-        writeln!(f, "{}", log_cells(row).join(","))?;
+    write_log_to(std::fs::File::create(path)?, &r.rows).map_err(std::io::Error::from)
+}
+
+/// The header of events.csv.
+pub const EVENTS_HEADER: [&str; 4] = ["t", "step", "kind", "detail"];
+
+/// The cells of one events.csv row, in the order of [`EVENTS_HEADER`].
+pub fn event_cells(e: &walker_sim::Event) -> [String; 4] {
+    [
+        csv_f(e.t),
+        e.step.to_string(),
+        e.kind.to_string(),
+        e.detail.clone(),
+    ]
+}
+
+/// Write the events of a run as events.csv to `w`.
+pub fn write_events_to<W: Write>(w: W, events: &[walker_sim::Event]) -> csv::Result<()> {
+    let mut c = csv_writer(w);
+    c.write_record(EVENTS_HEADER)?;
+    for e in events {
+        c.write_record(event_cells(e))?;
     }
-    f.flush()
+    c.flush()?;
+    Ok(())
 }
 
 /// Write events.csv.
 pub fn write_events(path: &Path, r: &RunResult) -> std::io::Result<()> {
-    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
-    writeln!(f, "t,step,kind,detail")?;
-    for e in &r.events {
-        writeln!(
-            f,
-            "{},{},{},\"{}\"",
-            csv_f(e.t),
-            e.step,
-            e.kind,
-            e.detail.replace('"', "'")
-        )?;
-    }
-    f.flush()
+    write_events_to(std::fs::File::create(path)?, &r.events).map_err(std::io::Error::from)
 }
 
 /// Write every output of a run.
@@ -294,42 +325,30 @@ mod tests {
 
     #[test]
     fn log_header_and_rows_have_the_same_columns() {
-        let row = walker_sim::LogRow {
-            t: 0.5,
-            phase: "ssp",
-            step: 1,
-            theta: [0.1; 5],
-            thetadot: [0.2; 5],
-            theta_ref: [0.3; 5],
-            tau: [1.0; 5],
-            tau_nmpc: [2.0; 5],
-            td_true: [3.0; 5],
-            td_hat: [4.0; 5],
-            hip: [0.1, 0.58],
-            tip: [0.2, 0.0],
-            stance_foot_x: 0.36,
-            solve_ms: 1.5,
-            prep_ms: 0.1,
-            linearize_ms: 0.5,
-            qp_ms: 0.7,
-            line_search_ms: 0.2,
-            observer_ms: 0.01,
-            max_slack: 0.25,
-            status: "converged",
-            iterations: 2,
-            warm: true,
-            fallback: false,
-        };
+        let mut row = crate::report::tests::one_step_runs().0.rows[0].clone();
+        // distinct values, so that a column written in the wrong place shows
+        row.t = 0.5;
+        row.theta_ref = [0.3; 5];
+        row.stance_foot_x = 0.36;
+        row.prep_ms = 0.1;
+        row.observer_ms = 0.01;
+        row.max_slack = 0.25;
+        row.tip = [0.2, 0.1 + 0.2];
         let h = log_header();
         let c = log_cells(&row);
         assert_eq!(h.len(), c.len());
         let at = |name: &str| c[h.iter().position(|x| x == name).unwrap()].clone();
+        assert_eq!(at("t"), "0.5");
         assert_eq!(at("stance_foot_x"), "0.36");
         assert_eq!(at("prep_ms"), "0.1");
         assert_eq!(at("observer_ms"), "0.01");
         assert_eq!(at("max_slack"), "0.25");
-        assert_eq!(at("status"), "converged");
+        assert_eq!(at("status"), row.status.to_string());
+        assert_eq!(at("phase"), row.phase.to_string());
         assert_eq!(at("theta_ref5"), "0.3");
+        assert_eq!(at("tip_x"), "0.2");
+        // shortest round-trip form: the CSV is bit-exact
+        assert_eq!(at("tip_y"), "0.30000000000000004");
         for required in [
             "t",
             "phase",
@@ -349,5 +368,38 @@ mod tests {
         ] {
             assert!(h.iter().any(|x| x == required), "{required}");
         }
+        // through the writer: the same cells, one header, one record
+        let mut buf = Vec::new();
+        write_log_to(&mut buf, std::slice::from_ref(&row)).unwrap();
+        let mut r = csv::Reader::from_reader(buf.as_slice());
+        let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+        assert_eq!(header, h);
+        let records: Vec<csv::StringRecord> = r.records().map(Result::unwrap).collect();
+        assert_eq!(records.len(), 1);
+        assert_eq!(records[0].iter().collect::<Vec<_>>(), c);
+    }
+
+    #[test]
+    fn event_details_with_commas_quotes_and_newlines_round_trip() {
+        let mut events = crate::report::tests::one_step_runs().0.events.clone();
+        assert!(events.len() > 1, "a one-step walk logs events");
+        let detail = "worst: q2 lower, stage 11 \"soft\" limit\nsecond line, \"quoted, twice\"";
+        events[0].detail = detail.to_string();
+        let mut buf = Vec::new();
+        write_events_to(&mut buf, &events).unwrap();
+        let text = String::from_utf8(buf.clone()).unwrap();
+        assert!(text.starts_with("t,step,kind,detail\n"), "{text}");
+        let mut r = csv::Reader::from_reader(buf.as_slice());
+        assert_eq!(r.headers().unwrap(), EVENTS_HEADER.as_slice());
+        let records: Vec<csv::StringRecord> = r.records().map(Result::unwrap).collect();
+        assert_eq!(records.len(), events.len());
+        for (rec, e) in records.iter().zip(&events) {
+            assert_eq!(rec.len(), 4);
+            assert_eq!(&rec[0], format!("{:?}", e.t));
+            assert_eq!(&rec[1], e.step.to_string());
+            assert_eq!(&rec[2], e.kind.to_string());
+            assert_eq!(&rec[3], e.detail);
+        }
+        assert_eq!(&records[0][3], detail);
     }
 }

@@ -212,7 +212,7 @@ pub fn dsp_intervals(rows: &[LogRow]) -> Vec<(f64, f64)> {
     let mut out = Vec::new();
     let mut start: Option<f64> = None;
     for (i, r) in rows.iter().enumerate() {
-        let dsp = r.phase == "dsp";
+        let dsp = crate::output::is_dsp(r);
         match (dsp, start) {
             (true, None) => start = Some(r.t),
             (false, Some(s)) => {
@@ -855,8 +855,7 @@ mod tests {
 
     #[test]
     fn dsp_intervals_close_at_the_next_ssp_row_and_at_the_end() {
-        let rows =
-            crate::report::tests::synthetic_rows(&["dsp", "dsp", "ssp", "ssp", "dsp", "dsp"]);
+        let rows = crate::report::tests::synthetic_rows(&[true, true, false, false, true, true]);
         let iv = dsp_intervals(&rows);
         assert_eq!(iv, vec![(0.0, 0.02), (0.04, 0.05)]);
     }

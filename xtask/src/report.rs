@@ -46,7 +46,7 @@ pub fn frames(r: &RunResult) -> std::io::Result<Vec<[f64; 14]>> {
             [
                 row.t,
                 row.step as f64,
-                if row.phase == "dsp" { 1.0 } else { 0.0 },
+                if crate::output::is_dsp(row) { 1.0 } else { 0.0 },
                 x0,
                 x0 + p.knee1[0],
                 p.knee1[1],
@@ -536,7 +536,7 @@ pub fn html(
             "<tr><td class=\"n\">{:.4}</td><td class=\"n\">{}</td><td>{}</td><td>{}</td></tr>",
             e.t,
             e.step,
-            esc(e.kind),
+            esc(&e.kind.to_string()),
             esc(&e.detail)
         );
     }
@@ -600,18 +600,24 @@ pub(crate) mod tests {
         })
     }
 
-    /// Rows with the given phases, 10 ms apart (copies of a real row).
-    pub(crate) fn synthetic_rows(phases: &[&'static str]) -> Vec<LogRow> {
-        let template = one_step_runs().0.rows[0].clone();
-        phases
-            .iter()
+    /// Rows 10 ms apart, in double support where `dsp` says so (copies of
+    /// real rows of either phase, so that they hold whatever type the
+    /// phase has).
+    pub(crate) fn synthetic_rows(dsp: &[bool]) -> Vec<LogRow> {
+        let rows = &one_step_runs().0.rows;
+        let template = |want: bool| {
+            rows.iter()
+                .find(|r| crate::output::is_dsp(r) == want)
+                .expect("a one-step walk has rows of both phases")
+        };
+        let (ssp, dsp_row) = (template(false), template(true));
+        dsp.iter()
             .enumerate()
-            .map(|(i, &phase)| LogRow {
+            .map(|(i, &d)| LogRow {
                 t: i as f64 * 0.01,
-                phase,
                 step: 0,
                 stance_foot_x: 0.0,
-                ..template.clone()
+                ..if d { dsp_row } else { ssp }.clone()
             })
             .collect()
     }
@@ -653,7 +659,7 @@ pub(crate) mod tests {
     #[test]
     fn frames_are_decimated_and_keep_both_ends() {
         let (with, _) = one_step_runs();
-        let mut rows = synthetic_rows(&["ssp"; 4001]);
+        let mut rows = synthetic_rows(&[false; 4001]);
         rows[4000].t = 99.0;
         let r = RunResult {
             rows,
