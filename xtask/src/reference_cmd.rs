@@ -45,13 +45,13 @@ pub struct Args {
 }
 
 /// CSV header of the sampled reference.
-pub fn csv_header() -> String {
+pub fn csv_header() -> Vec<String> {
     let mut cols = vec!["t".to_string(), "phase".into(), "step".into()];
     for name in ["theta", "thetadot", "thetaddot"] {
         cols.extend((1..=5).map(|k| format!("{name}{k}")));
     }
     cols.extend(["hip_x", "hip_y", "tip_x", "tip_y"].map(String::from));
-    cols.join(",")
+    cols
 }
 
 /// The fields of a scenario file the reference needs.
@@ -102,17 +102,31 @@ fn load(path: &Path) -> Result<Inputs, CmdError> {
     Ok(Inputs { model, gait, init })
 }
 
-fn csv_row(out: &mut String, s: &RefSample) {
-    let _ = write!(out, "{:.6},{},{}", s.t, s.phase.as_str(), s.step);
+/// The cells of one CSV row, in the order of [`csv_header`]: time to 6
+/// decimals, angles, rates, accelerations and points to 12.
+fn csv_cells(s: &RefSample) -> Vec<String> {
+    let mut c = vec![
+        format!("{:.6}", s.t),
+        s.phase.as_str().to_string(),
+        s.step.to_string(),
+    ];
     for v in [&s.theta, &s.thetadot, &s.thetaddot] {
-        for x in v.iter() {
-            let _ = write!(out, ",{x:.12}");
-        }
+        c.extend(v.iter().map(|x| format!("{x:.12}")));
     }
-    for x in [s.hip.x, s.hip.y, s.tip.x, s.tip.y] {
-        let _ = write!(out, ",{x:.12}");
+    c.extend([s.hip.x, s.hip.y, s.tip.x, s.tip.y].map(|x| format!("{x:.12}")));
+    c
+}
+
+/// The samples as CSV text (header first).
+fn csv_text(samples: &[RefSample]) -> Result<String, CmdError> {
+    let fail = |e: &dyn std::fmt::Display| CmdError::failed(format!("writing the CSV: {e}"));
+    let mut w = crate::output::csv_writer(Vec::new());
+    w.write_record(csv_header()).map_err(|e| fail(&e))?;
+    for s in samples {
+        w.write_record(csv_cells(s)).map_err(|e| fail(&e))?;
     }
-    out.push('\n');
+    let bytes = w.into_inner().map_err(|e| fail(&e))?;
+    String::from_utf8(bytes).map_err(|e| fail(&e))
 }
 
 fn summary(r: &Reference, samples: &[RefSample], shown: &str) -> String {
@@ -210,12 +224,7 @@ pub fn run(args: Args) -> Result<(), CmdError> {
         .collect();
     let need_csv = args.csv || args.out.is_some();
     let csv = if need_csv {
-        let mut s = csv_header();
-        s.push('\n');
-        for x in &samples {
-            csv_row(&mut s, x);
-        }
-        s
+        csv_text(&samples)?
     } else {
         String::new()
     };

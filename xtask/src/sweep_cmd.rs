@@ -7,7 +7,6 @@ use crate::walk_cmd::{backend_by_name, load_scenario, on_off};
 use crate::CmdError;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use walker_sim::{RunOptions, Simulation};
@@ -196,30 +195,37 @@ pub fn parse_shard(s: &str) -> Result<(usize, usize), CmdError> {
     Ok((k, n))
 }
 
+impl Row {
+    /// The row of a combination that has not run (yet): status `error`, no figures.
+    fn not_run(c: &Combo) -> Self {
+        Self {
+            combo: c.clone(),
+            status: "error".into(),
+            steps: 0,
+            rms_deg: f64::NAN,
+            max_deg: f64::NAN,
+            peak_torque_nm: f64::NAN,
+            saturation_count: 0,
+            solve_p50_ms: f64::NAN,
+            solve_p95_ms: f64::NAN,
+            solve_max_ms: f64::NAN,
+            prep_p50_ms: f64::NAN,
+            tick_p50_ms: f64::NAN,
+            tick_p95_ms: f64::NAN,
+            solver_failures: 0,
+            real_time_factor: f64::NAN,
+            ndo_rms_error_nm: None,
+            contact_violations: 0,
+            mean_iterations: f64::NAN,
+            wall_s: 0.0,
+            note: String::new(),
+        }
+    }
+}
+
 fn run_combo(c: &Combo, quick: bool) -> Row {
     let t0 = std::time::Instant::now();
-    let mut row = Row {
-        combo: c.clone(),
-        status: "error".into(),
-        steps: 0,
-        rms_deg: f64::NAN,
-        max_deg: f64::NAN,
-        peak_torque_nm: f64::NAN,
-        saturation_count: 0,
-        solve_p50_ms: f64::NAN,
-        solve_p95_ms: f64::NAN,
-        solve_max_ms: f64::NAN,
-        prep_p50_ms: f64::NAN,
-        tick_p50_ms: f64::NAN,
-        tick_p95_ms: f64::NAN,
-        solver_failures: 0,
-        real_time_factor: f64::NAN,
-        ndo_rms_error_nm: None,
-        contact_violations: 0,
-        mean_iterations: f64::NAN,
-        wall_s: 0.0,
-        note: String::new(),
-    };
+    let mut row = Row::not_run(c);
     let mut scenario = match load_scenario(Path::new(&c.scenario)) {
         Ok(s) => s,
         Err(e) => {
@@ -281,8 +287,36 @@ fn run_combo(c: &Combo, quick: bool) -> Row {
     row
 }
 
-const CSV_HEADER: &str = "index,scenario,backend,ndo,np,nc,status,steps,rms_deg,max_deg,peak_torque_nm,saturation_count,solve_p50_ms,solve_p95_ms,solve_max_ms,prep_p50_ms,tick_p50_ms,tick_p95_ms,solver_failures,real_time_factor,ndo_rms_error_nm,contact_violations,mean_iterations,wall_s,note";
+/// Columns of sweep.csv.
+const CSV_HEADER: [&str; 25] = [
+    "index",
+    "scenario",
+    "backend",
+    "ndo",
+    "np",
+    "nc",
+    "status",
+    "steps",
+    "rms_deg",
+    "max_deg",
+    "peak_torque_nm",
+    "saturation_count",
+    "solve_p50_ms",
+    "solve_p95_ms",
+    "solve_max_ms",
+    "prep_p50_ms",
+    "tick_p50_ms",
+    "tick_p95_ms",
+    "solver_failures",
+    "real_time_factor",
+    "ndo_rms_error_nm",
+    "contact_violations",
+    "mean_iterations",
+    "wall_s",
+    "note",
+];
 
+/// A sweep.csv number: 6 decimals, empty when not finite.
 fn f(v: f64) -> String {
     if v.is_finite() {
         format!("{v:.6}")
@@ -291,47 +325,56 @@ fn f(v: f64) -> String {
     }
 }
 
+/// The cells of one sweep.csv row, in the order of [`CSV_HEADER`].
+fn csv_cells(r: &Row) -> [String; 25] {
+    let c = &r.combo;
+    [
+        c.index.to_string(),
+        c.scenario.clone(),
+        c.backend.clone(),
+        c.ndo.to_string(),
+        c.np.to_string(),
+        c.nc.to_string(),
+        r.status.clone(),
+        r.steps.to_string(),
+        f(r.rms_deg),
+        f(r.max_deg),
+        f(r.peak_torque_nm),
+        r.saturation_count.to_string(),
+        f(r.solve_p50_ms),
+        f(r.solve_p95_ms),
+        f(r.solve_max_ms),
+        f(r.prep_p50_ms),
+        f(r.tick_p50_ms),
+        f(r.tick_p95_ms),
+        r.solver_failures.to_string(),
+        f(r.real_time_factor),
+        r.ndo_rms_error_nm.map(f).unwrap_or_default(),
+        r.contact_violations.to_string(),
+        f(r.mean_iterations),
+        f(r.wall_s),
+        r.note.clone(),
+    ]
+}
+
+/// Write the rows of sweep.csv to `w`.
+fn write_csv_to<W: std::io::Write>(w: W, rows: &[Row]) -> csv::Result<()> {
+    let mut c = crate::output::csv_writer(w);
+    c.write_record(CSV_HEADER)?;
+    for r in rows {
+        c.write_record(csv_cells(r))?;
+    }
+    c.flush()?;
+    Ok(())
+}
+
 fn write_outputs(dir: &Path, file: &SweepFile) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
     std::fs::write(
         dir.join("sweep.json"),
         serde_json::to_string_pretty(file)? + "\n",
     )?;
-    let mut csv = std::io::BufWriter::new(std::fs::File::create(dir.join("sweep.csv"))?);
-    writeln!(csv, "{CSV_HEADER}")?;
-    for r in &file.rows {
-        let c = &r.combo;
-        writeln!(
-            csv,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"",
-            c.index,
-            c.scenario,
-            c.backend,
-            c.ndo,
-            c.np,
-            c.nc,
-            r.status,
-            r.steps,
-            f(r.rms_deg),
-            f(r.max_deg),
-            f(r.peak_torque_nm),
-            r.saturation_count,
-            f(r.solve_p50_ms),
-            f(r.solve_p95_ms),
-            f(r.solve_max_ms),
-            f(r.prep_p50_ms),
-            f(r.tick_p50_ms),
-            f(r.tick_p95_ms),
-            r.solver_failures,
-            f(r.real_time_factor),
-            r.ndo_rms_error_nm.map(f).unwrap_or_default(),
-            r.contact_violations,
-            f(r.mean_iterations),
-            f(r.wall_s),
-            r.note.replace('"', "'")
-        )?;
-    }
-    csv.flush()?;
+    write_csv_to(std::fs::File::create(dir.join("sweep.csv"))?, &file.rows)?;
     std::fs::write(dir.join("sweep.md"), markdown(file))?;
     crate::sweep_plot::sweep_plot(&dir.join("sweep_time_vs_error.svg"), &file.rows)
         .map_err(|e| std::io::Error::other(e.to_string()))?;
@@ -553,4 +596,45 @@ pub fn merge(args: MergeArgs) -> Result<(), CmdError> {
         args.out.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sweep_csv_quotes_paths_and_notes_and_keeps_the_number_format() {
+        let combo = Combo {
+            index: 3,
+            scenario: "runs/a,b \"x\".ron".into(),
+            backend: "riccati-rti".into(),
+            ndo: false,
+            np: 20,
+            nc: 10,
+        };
+        let mut row = Row::not_run(&combo);
+        row.status = "fell".into();
+        row.rms_deg = 0.1 + 0.2;
+        row.ndo_rms_error_nm = Some(1.0 / 3.0);
+        row.note = "hip below 0.4 m, \"early\"\nsecond line".into();
+        let mut buf = Vec::new();
+        write_csv_to(&mut buf, std::slice::from_ref(&row)).unwrap();
+        let mut r = csv::Reader::from_reader(buf.as_slice());
+        assert_eq!(r.headers().unwrap(), CSV_HEADER.as_slice());
+        let recs: Vec<csv::StringRecord> = r.records().map(Result::unwrap).collect();
+        assert_eq!(recs.len(), 1);
+        let at =
+            |name: &str| recs[0][CSV_HEADER.iter().position(|h| *h == name).unwrap()].to_string();
+        assert_eq!(at("index"), "3");
+        assert_eq!(at("scenario"), combo.scenario);
+        assert_eq!(at("backend"), "riccati-rti");
+        assert_eq!(at("ndo"), "false");
+        assert_eq!(at("status"), "fell");
+        assert_eq!(at("rms_deg"), "0.300000");
+        assert_eq!(at("ndo_rms_error_nm"), "0.333333");
+        // not finite: empty
+        assert_eq!(at("max_deg"), "");
+        assert_eq!(at("wall_s"), "0.000000");
+        assert_eq!(at("note"), row.note);
+    }
 }
