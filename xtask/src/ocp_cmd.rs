@@ -11,11 +11,11 @@
 //! settings and nominal model. The stages and `tau_ref` depend only on these,
 //! never on the controller's warm start, so this is the controller's problem
 //! of that tick; when the controller still holds that tick's problem after
-//! the tick, the two are checked to be identical. With `--horizon NP,NC` the
+//! the tick, the two are checked to be identical. With `--horizon NPxNC` the
 //! same tick's problem is built for another horizon. No `initial_guess` is
 //! written (add one with `jq`, see docs/ocp-schema.md).
 
-use crate::walk_cmd::{backend_by_name, load_scenario};
+use crate::walk_cmd::{load_scenario, parse_horizon, Backend, Horizon};
 use crate::CmdError;
 use biped_model::{BipedModel, Phase};
 use nmpc_core::prediction::join;
@@ -38,30 +38,15 @@ pub struct Args {
     /// Output file (pretty JSON).
     #[arg(long)]
     pub out: PathBuf,
-    /// Override the scenario's backend for the closed loop (`sqp`, `sqp-rti`,
-    /// `slsqp`); it changes the trajectory, hence the state of the tick.
-    #[arg(long)]
-    pub backend: Option<String>,
-    /// Build the tick's problem with another horizon `NP,NC` (the closed loop
-    /// still runs at the scenario's horizon; this is the problem a controller
-    /// of that horizon would face in the same state).
-    #[arg(long, value_name = "NP,NC")]
-    pub horizon: Option<String>,
-}
-
-fn parse_horizon(v: &str) -> Result<(usize, usize), CmdError> {
-    let bad = || {
-        CmdError::usage(format!(
-            "--horizon: expected NP,NC with NP >= NC >= 1, got `{v}`"
-        ))
-    };
-    let (a, b) = v.split_once(',').ok_or_else(bad)?;
-    let np: usize = a.trim().parse().map_err(|_| bad())?;
-    let nc: usize = b.trim().parse().map_err(|_| bad())?;
-    if nc < 1 || np < nc {
-        return Err(bad());
-    }
-    Ok((np, nc))
+    /// Override the scenario's backend for the closed loop (default settings
+    /// of that backend); it changes the trajectory, hence the state of the tick.
+    #[arg(long, value_enum)]
+    pub backend: Option<Backend>,
+    /// Build the tick's problem with another horizon `NPxNC` (`NP,NC` accepted
+    /// too; the closed loop still runs at the scenario's horizon; this is the
+    /// problem a controller of that horizon would face in the same state).
+    #[arg(long, value_name = "NPxNC", value_parser = parse_horizon)]
+    pub horizon: Option<Horizon>,
 }
 
 pub fn run(args: Args) -> Result<(), CmdError> {
@@ -71,16 +56,16 @@ pub fn run(args: Args) -> Result<(), CmdError> {
             "--at: must be a finite time >= 0 s, got {t_at}"
         )));
     }
-    let horizon = args.horizon.as_deref().map(parse_horizon).transpose()?;
+    let horizon = args.horizon;
     let scenario = load_scenario(&args.scenario)?;
     let mut opts = RunOptions::default();
-    if let Some(b) = &args.backend {
-        let settings = backend_by_name(b)?;
+    if let Some(b) = args.backend {
+        let settings = b.settings();
         // a backend that is not compiled in: its own message, exit code 1
         settings
             .build()
             .map_err(|e| CmdError::failed(e.to_string()))?;
-        if scenario.controller.solver.name() != b.as_str() || b == "sqp-rti" {
+        if scenario.controller.solver.name() != b.name() || b == Backend::SqpRti {
             opts.backend = Some(settings);
         }
     }
@@ -119,7 +104,7 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     let st = *sim.plant().state();
     let x0 = join(&st.theta, &st.thetadot);
     let mut settings = sim.scenario().controller.clone();
-    if let Some((np, nc)) = horizon {
+    if let Some(Horizon { np, nc }) = horizon {
         settings.horizon.np = np;
         settings.horizon.nc = nc;
         settings

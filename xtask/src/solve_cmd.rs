@@ -15,7 +15,7 @@
 //! status), 2 for bad input (unreadable file, malformed instance, unknown
 //! backend, invalid problem), 1 when the backend is not built or fails.
 
-use crate::walk_cmd::backend_by_name;
+use crate::walk_cmd::Backend;
 use crate::CmdError;
 use nmpc_core::{Iterate, Ocp, OcpInstance, SolveError, SolveReport, Vec10, Vec5, Violation};
 use serde::Serialize;
@@ -26,10 +26,9 @@ pub struct Args {
     /// The instance (JSON, from `cargo xtask ocp`).
     #[arg(long)]
     pub ocp: PathBuf,
-    /// Backend: `sqp` (converged SQP), `sqp-rti` (one real-time iteration) or
-    /// `slsqp` (NLopt; needs the `slsqp` feature), default settings.
-    #[arg(long, default_value = "sqp")]
-    pub backend: String,
+    /// Backend, with its default settings.
+    #[arg(long, value_enum, default_value_t = Backend::Sqp)]
+    pub backend: Backend,
     /// Ignore the instance's `initial_guess` and start cold.
     #[arg(long)]
     pub cold: bool,
@@ -107,7 +106,7 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     if args.evaluate {
         return evaluate(&args);
     }
-    let settings = backend_by_name(&args.backend)?;
+    let settings = args.backend.settings();
     let (inst, ocp) = load_instance(&args.ocp)?;
     let mut backend = settings.build().map_err(|e| match e {
         SolveError::NotBuilt { .. } => CmdError::failed(e.to_string()),
@@ -151,7 +150,7 @@ pub fn run(args: Args) -> Result<(), CmdError> {
         };
     emit(
         &args,
-        &args.backend,
+        args.backend.name(),
         start,
         &ocp,
         &report,

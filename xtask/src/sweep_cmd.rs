@@ -3,7 +3,7 @@
 //! whatever the thread count; `sweep-merge` joins shard outputs.
 
 use crate::output::RunMeta;
-use crate::walk_cmd::{backend_by_name, load_scenario, on_off};
+use crate::walk_cmd::{load_scenario, parse_horizon, Backend, Horizon, OnOff};
 use crate::CmdError;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -14,23 +14,29 @@ use walker_sim::{RunOptions, Simulation};
 #[derive(clap::Args)]
 pub struct Args {
     /// Scenario files: comma-separated paths or glob patterns (`*` in the file name).
-    #[arg(long, default_value = "scenarios/paper.ron")]
-    scenarios: String,
-    /// Backends (comma-separated): sqp, sqp-rti, riccati, riccati-rti, slsqp.
-    #[arg(long, default_value = "sqp,riccati,riccati-rti,slsqp")]
-    backends: String,
-    /// Observer feedback (comma-separated on/off).
-    #[arg(long, default_value = "on,off")]
-    ndo: String,
-    /// Horizons NpxNc (comma-separated).
-    #[arg(long, default_value = "10x5,20x10,40x20")]
-    horizons: String,
+    #[arg(long, value_delimiter = ',', default_value = "scenarios/paper.ron")]
+    scenarios: Vec<String>,
+    /// Backends (comma-separated).
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "sqp,riccati,riccati-rti,slsqp"
+    )]
+    backends: Vec<Backend>,
+    /// Observer feedback (comma-separated).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "on,off")]
+    ndo: Vec<OnOff>,
+    /// Horizons NPxNC (comma-separated) [default: 10x5,20x10,40x20; with
+    /// --quick 10x5,20x10].
+    #[arg(long, value_name = "NPxNC", value_delimiter = ',', value_parser = parse_horizon)]
+    horizons: Option<Vec<Horizon>>,
     /// Smoke-test size: 1 step per run, horizons 10x5 and 20x10 (under two minutes).
     #[arg(long)]
     quick: bool,
     /// Run only the K-th of N deterministic slices of the combinations (`K/N`, 1-based).
-    #[arg(long)]
-    shard: Option<String>,
+    #[arg(long, value_name = "K/N", value_parser = parse_shard)]
+    shard: Option<Shard>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -56,8 +62,8 @@ pub struct Combo {
     pub index: usize,
     /// Scenario file.
     pub scenario: String,
-    /// Backend name as given.
-    pub backend: String,
+    /// Backend.
+    pub backend: Backend,
     /// Observer feedback.
     pub ndo: bool,
     /// Np.
@@ -118,9 +124,9 @@ struct SweepFile {
     rows: Vec<Row>,
 }
 
-fn expand_scenarios(spec: &str) -> Result<Vec<String>, CmdError> {
+fn expand_scenarios(spec: &[String]) -> Result<Vec<String>, CmdError> {
     let mut out = Vec::new();
-    for part in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+    for part in spec.iter().map(|s| s.trim()).filter(|s| !s.is_empty()) {
         if part.contains('*') {
             let p = Path::new(part);
             let dir = p
@@ -157,42 +163,30 @@ fn expand_scenarios(spec: &str) -> Result<Vec<String>, CmdError> {
     Ok(out)
 }
 
-fn parse_horizons(spec: &str) -> Result<Vec<(usize, usize)>, CmdError> {
-    spec.split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-        .map(|h| {
-            let (a, b) = h.split_once('x').ok_or_else(|| {
-                CmdError::usage(format!("--horizons: `{h}` is not NpxNc (e.g. 20x10)"))
-            })?;
-            let np = a
-                .parse()
-                .map_err(|_| CmdError::usage(format!("--horizons: bad Np in `{h}`")))?;
-            let nc = b
-                .parse()
-                .map_err(|_| CmdError::usage(format!("--horizons: bad Nc in `{h}`")))?;
-            Ok((np, nc))
-        })
-        .collect()
+/// A shard `K/N`: the K-th (1-based) of N slices of the combinations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    pub k: usize,
+    pub n: usize,
 }
 
-/// Parse `K/N` (1-based).
-pub fn parse_shard(s: &str) -> Result<(usize, usize), CmdError> {
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.k, self.n)
+    }
+}
+
+/// Parse `K/N` (1-based); clap names the flag and the value around the message.
+pub fn parse_shard(s: &str) -> Result<Shard, String> {
     let (k, n) = s
         .split_once('/')
-        .ok_or_else(|| CmdError::usage(format!("--shard: `{s}` is not K/N")))?;
-    let k: usize = k
-        .parse()
-        .map_err(|_| CmdError::usage(format!("--shard: bad K in `{s}`")))?;
-    let n: usize = n
-        .parse()
-        .map_err(|_| CmdError::usage(format!("--shard: bad N in `{s}`")))?;
+        .ok_or_else(|| "expected K/N, e.g. 1/4".to_string())?;
+    let k: usize = k.trim().parse().map_err(|_| format!("bad K `{k}`"))?;
+    let n: usize = n.trim().parse().map_err(|_| format!("bad N `{n}`"))?;
     if n == 0 || k == 0 || k > n {
-        return Err(CmdError::usage(format!(
-            "--shard: need 1 <= K <= N, got {k}/{n}"
-        )));
+        return Err(format!("need 1 <= K <= N, got {k}/{n}"));
     }
-    Ok((k, n))
+    Ok(Shard { k, n })
 }
 
 impl Row {
@@ -236,15 +230,10 @@ fn run_combo(c: &Combo, quick: bool) -> Row {
     if quick {
         scenario.gait.steps = scenario.gait.steps.min(1);
     }
-    let backend = match backend_by_name(&c.backend) {
-        Ok(b) => b,
-        Err(e) => {
-            row.note = e.msg;
-            return row;
-        }
-    };
+    let backend = c.backend.settings();
     // keep the scenario's solver settings when it already uses that backend family
-    let same = scenario.controller.solver.name() == backend.name() && !c.backend.ends_with("-rti");
+    let same = scenario.controller.solver.name() == backend.name()
+        && !matches!(c.backend, Backend::SqpRti | Backend::RiccatiRti);
     let opts = RunOptions {
         backend: if same { None } else { Some(backend) },
         ndo: Some(c.ndo),
@@ -331,7 +320,7 @@ fn csv_cells(r: &Row) -> [String; 25] {
     [
         c.index.to_string(),
         c.scenario.clone(),
-        c.backend.clone(),
+        c.backend.to_string(),
         c.ndo.to_string(),
         c.np.to_string(),
         c.nc.to_string(),
@@ -418,14 +407,14 @@ fn markdown(file: &SweepFile) -> String {
     for r in file
         .rows
         .iter()
-        .filter(|r| r.combo.backend == "slsqp" && r.tick_p50_ms.is_finite())
+        .filter(|r| r.combo.backend == Backend::Slsqp && r.tick_p50_ms.is_finite())
     {
         let same = |o: &&Row| {
             o.combo.scenario == r.combo.scenario
                 && o.combo.ndo == r.combo.ndo
                 && o.combo.np == r.combo.np
                 && o.combo.nc == r.combo.nc
-                && o.combo.backend != "slsqp"
+                && o.combo.backend != Backend::Slsqp
                 && o.tick_p50_ms.is_finite()
         };
         if let Some(best) = file
@@ -466,36 +455,25 @@ fn meta_json() -> serde_json::Value {
 
 pub fn run(args: Args) -> Result<(), CmdError> {
     let scenarios = expand_scenarios(&args.scenarios)?;
-    let backends: Vec<String> = args
-        .backends
-        .split(',')
-        .map(|s| s.trim().to_string())
-        .filter(|s| !s.is_empty())
-        .collect();
-    for b in &backends {
-        backend_by_name(b)?;
-    }
-    let ndos: Vec<bool> = args
-        .ndo
-        .split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-        .map(|v| on_off("--ndo", v))
-        .collect::<Result<_, _>>()?;
-    let horizons = if args.quick && args.horizons == "10x5,20x10,40x20" {
-        vec![(10, 5), (20, 10)]
-    } else {
-        parse_horizons(&args.horizons)?
+    let ndos: Vec<bool> = args.ndo.iter().map(|v| v.is_on()).collect();
+    let horizons = match &args.horizons {
+        Some(h) => h.clone(),
+        None if args.quick => vec![Horizon { np: 10, nc: 5 }, Horizon { np: 20, nc: 10 }],
+        None => vec![
+            Horizon { np: 10, nc: 5 },
+            Horizon { np: 20, nc: 10 },
+            Horizon { np: 40, nc: 20 },
+        ],
     };
     let mut combos = Vec::new();
     for sc in &scenarios {
-        for b in &backends {
+        for &b in &args.backends {
             for &n in &ndos {
-                for &(np, nc) in &horizons {
+                for &Horizon { np, nc } in &horizons {
                     combos.push(Combo {
                         index: combos.len(),
                         scenario: sc.clone(),
-                        backend: b.clone(),
+                        backend: b,
                         ndo: n,
                         np,
                         nc,
@@ -505,8 +483,7 @@ pub fn run(args: Args) -> Result<(), CmdError> {
         }
     }
     let total = combos.len();
-    if let Some(sh) = &args.shard {
-        let (k, n) = parse_shard(sh)?;
+    if let Some(Shard { k, n }) = args.shard {
         combos.retain(|c| c.index % n == k - 1);
     }
     let pool = rayon::ThreadPoolBuilder::new()
@@ -547,7 +524,7 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     let file = SweepFile {
         schema: "biped-nmpc/sweep/1".into(),
         meta: meta_json(),
-        shard: args.shard.clone(),
+        shard: args.shard.map(|s| s.to_string()),
         total_combinations: total,
         rows,
     };
@@ -601,13 +578,85 @@ pub fn merge(args: MergeArgs) -> Result<(), CmdError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::Parser;
+
+    /// The arguments of `sweep ARGS`, as the runner parses them.
+    fn sweep_args(args: &[&str]) -> Result<Args, clap::Error> {
+        let cli = crate::Cli::try_parse_from(["xtask", "sweep"].iter().chain(args))?;
+        match cli.cmd {
+            crate::Cmd::Sweep(a) => Ok(a),
+            _ => unreachable!("parsed `sweep` as another subcommand"),
+        }
+    }
+
+    #[test]
+    fn sweep_lists_are_split_at_commas_and_parsed() {
+        let a = sweep_args(&[]).unwrap();
+        assert_eq!(a.scenarios, ["scenarios/paper.ron"]);
+        assert_eq!(
+            a.backends,
+            [
+                Backend::Sqp,
+                Backend::Riccati,
+                Backend::RiccatiRti,
+                Backend::Slsqp
+            ]
+        );
+        assert_eq!(a.ndo, [OnOff::On, OnOff::Off]);
+        assert_eq!(a.horizons, None);
+        assert_eq!(a.shard, None);
+        let a = sweep_args(&[
+            "--scenarios",
+            "a.ron,b/*.ron",
+            "--backends",
+            "sqp-rti,riccati",
+            "--ndo",
+            "off",
+            "--horizons",
+            "10x5,12x6",
+            "--shard",
+            "2/3",
+        ])
+        .unwrap();
+        assert_eq!(a.scenarios, ["a.ron", "b/*.ron"]);
+        assert_eq!(a.backends, [Backend::SqpRti, Backend::Riccati]);
+        assert_eq!(a.ndo, [OnOff::Off]);
+        assert_eq!(
+            a.horizons,
+            Some(vec![Horizon { np: 10, nc: 5 }, Horizon { np: 12, nc: 6 }])
+        );
+        assert_eq!(a.shard, Some(Shard { k: 2, n: 3 }));
+        assert_eq!(a.shard.unwrap().to_string(), "2/3");
+    }
+
+    #[test]
+    fn bad_sweep_values_are_usage_errors_naming_the_flag() {
+        for (args, flag, needle) in [
+            (["--backends", "sqp,ipopt"], "--backends", "riccati-rti"),
+            (["--ndo", "on,maybe"], "--ndo", "off"),
+            (["--horizons", "10x5,5x10"], "--horizons", "NP >= NC"),
+            (["--shard", "3/2"], "--shard", "1 <= K <= N"),
+            (["--shard", "0/2"], "--shard", "1 <= K <= N"),
+            (["--shard", "2"], "--shard", "K/N"),
+            (["--shard", "a/2"], "--shard", "bad K"),
+        ] {
+            let e = sweep_args(&args).err().expect("must fail");
+            let text = e.to_string();
+            assert!(e.use_stderr(), "{text}");
+            assert_eq!(e.exit_code(), 2, "{text}");
+            assert!(
+                text.contains(flag) && text.contains(needle),
+                "{args:?}: {text}"
+            );
+        }
+    }
 
     #[test]
     fn sweep_csv_quotes_paths_and_notes_and_keeps_the_number_format() {
         let combo = Combo {
             index: 3,
             scenario: "runs/a,b \"x\".ron".into(),
-            backend: "riccati-rti".into(),
+            backend: Backend::RiccatiRti,
             ndo: false,
             np: 20,
             nc: 10,

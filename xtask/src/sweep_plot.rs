@@ -45,14 +45,14 @@ pub fn sweep_plot(path: &Path, rows: &[Row]) -> Result<(), Box<dyn std::error::E
         .x_desc("median compute time per tick [ms] (log)")
         .y_desc("RMS tracking error [deg]")
         .draw()?;
-    let mut backends: Vec<&str> = pts.iter().map(|r| r.combo.backend.as_str()).collect();
+    let mut backends: Vec<&str> = pts.iter().map(|r| r.combo.backend.name()).collect();
     backends.sort();
     backends.dedup();
     for (k, b) in backends.iter().enumerate() {
         let c = COLORS[k % COLORS.len()];
         let series: Vec<(f64, f64)> = pts
             .iter()
-            .filter(|r| r.combo.backend == *b)
+            .filter(|r| r.combo.backend.name() == *b)
             .map(|r| (r.tick_p50_ms, r.rms_deg))
             .collect();
         chart

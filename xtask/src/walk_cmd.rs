@@ -11,12 +11,13 @@ pub struct Args {
     /// Scenario file (RON), or a run's `run.json` to repeat it.
     #[arg(long, default_value = "scenarios/paper.ron")]
     pub scenario: PathBuf,
-    /// Override the scenario's backend (`sqp`, `slsqp`; default settings of that backend).
-    #[arg(long)]
-    pub backend: Option<String>,
-    /// Override the observer feedback (`on` or `off`).
-    #[arg(long)]
-    pub ndo: Option<String>,
+    /// Override the scenario's backend (default settings of that backend;
+    /// the scenario's own settings when it already uses that one).
+    #[arg(long, value_enum)]
+    pub backend: Option<Backend>,
+    /// Override the observer feedback.
+    #[arg(long, value_enum)]
+    pub ndo: Option<OnOff>,
     /// Output folder.
     #[arg(long, default_value = "out/walk")]
     pub out: PathBuf,
@@ -53,32 +54,97 @@ pub fn load_scenario(path: &std::path::Path) -> Result<Scenario, CmdError> {
     Scenario::from_ron(&text, &origin).map_err(|e| CmdError::usage(e.to_string()))
 }
 
-/// Parse a `--backend` name into default settings of that backend.
-pub fn backend_by_name(name: &str) -> Result<BackendSettings, CmdError> {
-    match name {
-        "sqp" => Ok(BackendSettings::Sqp(SqpSettings::default())),
-        "sqp-rti" => Ok(BackendSettings::Sqp(SqpSettings {
+/// A `--backend` value: a backend with its default settings.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum Backend {
+    /// Converged SQP, QPs by clarabel.
+    #[value(name = "sqp")]
+    Sqp,
+    /// SQP, one real-time iteration per tick (preparation + feedback).
+    #[value(name = "sqp-rti")]
+    SqpRti,
+    /// Converged SQP, QPs by the Riccati-recursion interior point.
+    #[value(name = "riccati")]
+    Riccati,
+    /// Riccati SQP, one real-time iteration per tick.
+    #[value(name = "riccati-rti")]
+    RiccatiRti,
+    /// NLopt SLSQP in single shooting (needs the `slsqp` feature).
+    #[value(name = "slsqp")]
+    Slsqp,
+}
+
+impl Backend {
+    /// The name on the command line (and in sweep.json, solve --json).
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Sqp => "sqp",
+            Backend::SqpRti => "sqp-rti",
+            Backend::Riccati => "riccati",
+            Backend::RiccatiRti => "riccati-rti",
+            Backend::Slsqp => "slsqp",
+        }
+    }
+
+    /// Default settings of this backend.
+    pub fn settings(self) -> BackendSettings {
+        let rti = SqpSettings {
             mode: nmpc_core::SqpMode::RealTimeIteration,
             ..SqpSettings::default()
-        })),
-        "slsqp" => Ok(BackendSettings::Slsqp(SlsqpSettings::default())),
-        "riccati" => Ok(BackendSettings::Riccati(SqpSettings::default())),
-        "riccati-rti" => Ok(BackendSettings::Riccati(SqpSettings { mode: nmpc_core::SqpMode::RealTimeIteration, ..SqpSettings::default() })),
-        other => Err(CmdError::usage(format!(
-            "--backend: unknown backend `{other}` (expected sqp, sqp-rti, riccati, riccati-rti or slsqp)"
-        ))),
+        };
+        match self {
+            Backend::Sqp => BackendSettings::Sqp(SqpSettings::default()),
+            Backend::SqpRti => BackendSettings::Sqp(rti),
+            Backend::Riccati => BackendSettings::Riccati(SqpSettings::default()),
+            Backend::RiccatiRti => BackendSettings::Riccati(rti),
+            Backend::Slsqp => BackendSettings::Slsqp(SlsqpSettings::default()),
+        }
     }
 }
 
-/// Parse `on`/`off`.
-pub fn on_off(flag: &str, v: &str) -> Result<bool, CmdError> {
-    match v {
-        "on" | "true" => Ok(true),
-        "off" | "false" => Ok(false),
-        _ => Err(CmdError::usage(format!(
-            "{flag}: expected `on` or `off`, got `{v}`"
-        ))),
+impl std::fmt::Display for Backend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
+}
+
+/// An `on`/`off` flag value (`true`/`false` accepted too).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum OnOff {
+    #[value(name = "on", alias = "true")]
+    On,
+    #[value(name = "off", alias = "false")]
+    Off,
+}
+
+impl OnOff {
+    /// `true` for `on`.
+    pub fn is_on(self) -> bool {
+        self == OnOff::On
+    }
+}
+
+/// A horizon `NPxNC` (prediction and control horizon, NP >= NC >= 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Horizon {
+    pub np: usize,
+    pub nc: usize,
+}
+
+/// Parse a horizon `NPxNC` (`NP,NC` accepted too, where a comma does not
+/// separate list items); clap names the flag and the value around the message.
+pub fn parse_horizon(v: &str) -> Result<Horizon, String> {
+    let bad = || "expected NPxNC with NP >= NC >= 1 (e.g. 20x10)".to_string();
+    let (a, b) = v.trim().split_once(['x', ',']).ok_or_else(bad)?;
+    let np: usize = a.trim().parse().map_err(|_| bad())?;
+    let nc: usize = b.trim().parse().map_err(|_| bad())?;
+    if nc < 1 || np < nc {
+        return Err(bad());
+    }
+    Ok(Horizon { np, nc })
 }
 
 pub fn run(args: Args) -> Result<(), CmdError> {
@@ -113,15 +179,15 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     }
     let scenario = load_scenario(&args.scenario)?;
     let mut opts = RunOptions::default();
-    if let Some(b) = &args.backend {
+    if let Some(b) = args.backend {
         // keep the scenario's settings when it already uses that backend
-        let same = scenario.controller.solver.name() == b.as_str();
+        let same = scenario.controller.solver.name() == b.name();
         if !same {
-            opts.backend = Some(backend_by_name(b)?);
+            opts.backend = Some(b.settings());
         }
     }
-    if let Some(n) = &args.ndo {
-        opts.ndo = Some(on_off("--ndo", n)?);
+    if let Some(n) = args.ndo {
+        opts.ndo = Some(n.is_on());
     }
     let started = std::time::Instant::now();
     let result = simulate(&scenario, &opts, args.quiet, "")?;
@@ -165,4 +231,54 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     }
     println!("outputs: {}", args.out.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::ValueEnum;
+
+    #[test]
+    fn backend_names_agree_on_the_command_line_in_json_and_in_settings() {
+        let names: Vec<&str> = Backend::value_variants().iter().map(|b| b.name()).collect();
+        assert_eq!(names, ["sqp", "sqp-rti", "riccati", "riccati-rti", "slsqp"]);
+        for b in Backend::value_variants() {
+            let cli = b.to_possible_value().unwrap();
+            assert_eq!(cli.get_name(), b.name());
+            assert_eq!(Backend::from_str(b.name(), false), Ok(*b));
+            assert_eq!(serde_json::to_value(b).unwrap(), b.name());
+            assert_eq!(b.to_string(), b.name());
+            // the family of the settings is the name without `-rti`
+            let s = b.settings();
+            assert_eq!(s.name(), b.name().trim_end_matches("-rti"));
+            let rti = matches!(
+                &s,
+                BackendSettings::Sqp(q) | BackendSettings::Riccati(q)
+                    if q.mode == nmpc_core::SqpMode::RealTimeIteration
+            );
+            assert_eq!(rti, b.name().ends_with("-rti"), "{b}");
+        }
+    }
+
+    #[test]
+    fn on_off_accepts_true_and_false() {
+        assert_eq!(OnOff::from_str("on", false), Ok(OnOff::On));
+        assert_eq!(OnOff::from_str("true", false), Ok(OnOff::On));
+        assert_eq!(OnOff::from_str("off", false), Ok(OnOff::Off));
+        assert_eq!(OnOff::from_str("false", false), Ok(OnOff::Off));
+        assert!(OnOff::from_str("yes", false).is_err());
+        assert!(OnOff::On.is_on() && !OnOff::Off.is_on());
+    }
+
+    #[test]
+    fn horizons_are_np_x_nc_with_np_at_least_nc_at_least_one() {
+        assert_eq!(parse_horizon("20x10"), Ok(Horizon { np: 20, nc: 10 }));
+        assert_eq!(parse_horizon(" 12 x 6 "), Ok(Horizon { np: 12, nc: 6 }));
+        assert_eq!(parse_horizon("20,10"), Ok(Horizon { np: 20, nc: 10 }));
+        assert_eq!(parse_horizon("5x5"), Ok(Horizon { np: 5, nc: 5 }));
+        for bad in ["20", "x10", "20x", "5x10", "10x0", "-1x1", "20x10x5", "ax1"] {
+            let e = parse_horizon(bad).unwrap_err();
+            assert!(e.contains("NPxNC"), "{bad}: {e}");
+        }
+    }
 }
