@@ -82,7 +82,10 @@ pub fn run(args: Args) -> Result<(), CmdError> {
             let t_now = sim.plant().state().t;
             // the kind through `Display`, whatever its type (the simulation
             // exposes no other sign of a fall before it is finished)
-            let fall = sim.events().iter().find(|e| e.kind.to_string() == "fell");
+            let fall = sim
+                .events()
+                .iter()
+                .find(|e| crate::output::label(&e.kind) == "fell");
             if let Some(e) = fall {
                 return Err(CmdError::failed(format!(
                     "the robot fell at t = {:.4} s (step {}) before a control tick at or after --at {t_at} s: {}",

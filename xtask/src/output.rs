@@ -128,7 +128,7 @@ pub fn log_header() -> Vec<String> {
 
 /// The cells of one log.csv row, in the order of [`log_header`].
 pub fn log_cells(row: &walker_sim::LogRow) -> Vec<String> {
-    let mut c = vec![csv_f(row.t), row.phase.to_string(), row.step.to_string()];
+    let mut c = vec![csv_f(row.t), label(&row.phase), row.step.to_string()];
     for a in [
         &row.theta,
         &row.thetadot,
@@ -141,7 +141,7 @@ pub fn log_cells(row: &walker_sim::LogRow) -> Vec<String> {
         c.extend(a.iter().map(|v| csv_f(*v)));
     }
     c.extend(scalar_values(row).map(csv_f));
-    c.push(row.status.to_string());
+    c.push(label(&row.status));
     c.push(row.iterations.to_string());
     c.push(row.warm.to_string());
     c.push(row.fallback.to_string());
@@ -155,10 +155,15 @@ pub fn csv_writer<W: Write>(w: W) -> csv::Writer<W> {
     csv::WriterBuilder::new().from_writer(w)
 }
 
-/// Whether a log row is in double support (through `Display`, whatever the
-/// type of `LogRow::phase`).
+/// The text of a label of the simulation (`LogRow::phase`, `LogRow::status`,
+/// `Event::kind`) through `Display`, whatever the label's type.
+pub fn label(v: &impl std::fmt::Display) -> String {
+    v.to_string()
+}
+
+/// Whether a log row is in double support.
 pub fn is_dsp(row: &walker_sim::LogRow) -> bool {
-    row.phase.to_string() == biped_model::Phase::Dsp.as_str()
+    label(&row.phase) == biped_model::Phase::Dsp.as_str()
 }
 
 /// Write the rows of log.csv to `w`.
@@ -185,7 +190,7 @@ pub fn event_cells(e: &walker_sim::Event) -> [String; 4] {
     [
         csv_f(e.t),
         e.step.to_string(),
-        e.kind.to_string(),
+        label(&e.kind),
         e.detail.clone(),
     ]
 }

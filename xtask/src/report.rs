@@ -536,7 +536,7 @@ pub fn html(
             "<tr><td class=\"n\">{:.4}</td><td class=\"n\">{}</td><td>{}</td><td>{}</td></tr>",
             e.t,
             e.step,
-            esc(&e.kind.to_string()),
+            esc(&crate::output::label(&e.kind)),
             esc(&e.detail)
         );
     }
