@@ -139,6 +139,12 @@ fn library_crates_touch_no_files() {
         assert!(!files.is_empty(), "{name}: no sources found");
         for f in files {
             let text = std::fs::read_to_string(&f).unwrap();
+            // unit tests may read their fixtures
+            let text: String = text
+                .lines()
+                .take_while(|l| !(l.starts_with("#[cfg(") && l.contains("test")))
+                .collect::<Vec<_>>()
+                .join("\n");
             for needle in ["std::fs", "File::open", "File::create"] {
                 assert!(
                     !text.contains(needle),
