@@ -155,3 +155,40 @@ fn library_crates_touch_no_files() {
         }
     }
 }
+
+/// Text files of the project below `dir` (sources, docs, scenarios, manifests).
+fn text_files(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        let name = p.file_name().unwrap().to_string_lossy().to_string();
+        if p.is_dir() {
+            if !name.starts_with('.') && name != "target" && name != "golden" {
+                text_files(&p, out);
+            }
+        } else if ["rs", "md", "ron", "toml", "sh", "py"]
+            .iter()
+            .any(|x| name.ends_with(&format!(".{x}")))
+        {
+            out.push(p);
+        }
+    }
+}
+
+#[test]
+fn the_project_names_no_absolute_machine_path() {
+    let mut files = Vec::new();
+    text_files(&root(), &mut files);
+    assert!(files.len() > 20);
+    // built from pieces so that this file does not match itself
+    let needles = [["/", "work/"].concat(), ["/", "root/"].concat(), ["/", "home/"].concat()];
+    for f in files {
+        let text = std::fs::read_to_string(&f).unwrap_or_default();
+        for n in &needles {
+            assert!(
+                !text.contains(n.as_str()),
+                "{} names an absolute machine path ({n}…); name paths relative to the checkout",
+                f.display()
+            );
+        }
+    }
+}
