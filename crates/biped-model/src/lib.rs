@@ -45,12 +45,13 @@
 //! Architecture invariant: this crate knows nothing of optimization, files or
 //! time integration.
 
+mod data;
+mod dynamics;
 mod model;
 mod params;
 
-pub use model::{
-    vec5, BipedData, BipedModel, DynamicsError, ImpactResult, JointPoints, Trig, PARENT, SIGMA,
-};
+pub use data::{vec5, BipedData, Trig};
+pub use model::{BipedModel, DynamicsError, ImpactResult, JointPoints, PARENT, SIGMA};
 pub use params::{LinkParams, ModelParams, ParamError};
 
 use nalgebra::{SMatrix, SVector};
