@@ -1,8 +1,9 @@
-//! The `OptimizerBackend` trait and the types every backend shares: settings
-//! enum, caller-owned iterate (warm start), report and status.
+//! The `OptimizerBackend` trait and the types every backend shares:
+//! caller-owned iterate (warm start, and its cold start), report and status.
+//! It imports no backend: choosing and building one is [`crate::build`].
 
+use crate::ocp::prediction::PredictionWorkspace;
 use crate::ocp::Ocp;
-use crate::settings::{invalid, SettingsError};
 use crate::{Vec10, Vec5};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -93,14 +94,7 @@ pub struct PhaseTimes {
     pub feedback: f64,
 }
 
-/// A named constraint violation.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Violation {
-    /// E.g. `q3 upper, stage 7`, `tau2 lower, stage 0`, `dynamics x4, stage 3`.
-    pub name: String,
-    /// Amount by which the constraint is violated (> 0).
-    pub amount: f64,
-}
+pub use crate::ocp::Violation;
 
 /// What a solve reports (the same meaning for every backend).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -240,67 +234,20 @@ pub trait OptimizerBackend {
     fn reset(&mut self) {}
 }
 
-/// Backend choice, with its settings (the scenario's `solver` field).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum BackendSettings {
-    /// IPOPT-like SQP with clarabel QP subproblems.
-    Sqp(crate::sqp::SqpSettings),
-    /// NLopt SLSQP (single shooting), standing in for fmincon.
-    Slsqp(crate::slsqp::SlsqpSettings),
-    /// The same SQP with a Riccati interior-point QP solver (structure-exploiting).
-    Riccati(crate::sqp::SqpSettings),
+/// Whether every entry of every state is finite.
+pub(crate) fn all_finite(v: &[Vec10]) -> bool {
+    v.iter().all(|x| x.iter().all(|a| a.is_finite()))
 }
 
-impl BackendSettings {
-    /// Name of the chosen backend.
-    pub fn name(&self) -> &'static str {
-        match self {
-            BackendSettings::Sqp(_) => "sqp",
-            BackendSettings::Slsqp(_) => "slsqp",
-            BackendSettings::Riccati(_) => "riccati",
-        }
+/// Initialize an iterate that does not fit: torques = clipped reference,
+/// states = rollout (or x0 repeated if the rollout fails).
+pub(crate) fn cold_start(ocp: &Ocp, ws: &mut PredictionWorkspace, it: &mut Iterate) {
+    it.u = ocp.tau_ref.iter().map(|t| ocp.clip_tau(t)).collect();
+    it.x = vec![ocp.x0; ocp.np()];
+    let mut xs = vec![Vec10::zeros(); ocp.np()];
+    if ocp.rollout(ws, &it.u, &mut xs).is_ok() && all_finite(&xs) {
+        it.x = xs;
     }
-
-    /// Validate the backend's settings.
-    ///
-    /// # Errors
-    /// Names the bad field.
-    pub fn validate(&self) -> Result<(), SettingsError> {
-        match self {
-            BackendSettings::Sqp(s) => s.validate(),
-            BackendSettings::Slsqp(s) => s.validate(),
-            BackendSettings::Riccati(s) => s.validate(),
-        }
-    }
-
-    /// Build the backend.
-    ///
-    /// # Errors
-    /// [`SolveError::NotBuilt`] when the backend is not compiled in.
-    pub fn build(&self) -> Result<Box<dyn OptimizerBackend>, SolveError> {
-        match self {
-            BackendSettings::Sqp(s) => match s.qp_form {
-                crate::sqp::QpForm::Sparse => Ok(Box::new(crate::sqp::SqpBackend::new(s.clone()))),
-                crate::sqp::QpForm::Condensed => Ok(Box::new(crate::sqp::SqpCore::with_subsolver(
-                    s.clone(),
-                    crate::condensed::CondensedQp::default(),
-                ))),
-            },
-            BackendSettings::Slsqp(s) => crate::slsqp::build(s.clone()),
-            BackendSettings::Riccati(s) => {
-                Ok(Box::new(crate::riccati::RiccatiBackend::new(s.clone())))
-            }
-        }
-    }
-}
-
-pub(crate) fn check_positive(field: &str, v: f64) -> Result<(), SettingsError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(
-            field,
-            format!("must be a finite number > 0, got {v}"),
-        ))
-    }
+    it.lambda_dyn = vec![Vec10::zeros(); ocp.np()];
+    it.valid = true;
 }

@@ -15,8 +15,8 @@
 //! SQP's KKT test needs are recovered by the backward recursion
 //! `y_{n−1} = A_nᵀ y_n − (Q Δx_n + q_n) − [Rᵀ(λ_U − λ_L); 0]`.
 
+use crate::ocp::prediction::split;
 use crate::ocp::{Ocp, StageLinearization};
-use crate::prediction::split;
 use crate::sqp::{
     clarabel_outcome, clarabel_settings, QpOutcome, QpStep, QpSubsolver, SqpSettings,
 };

@@ -34,19 +34,21 @@
 //! or nlopt; nothing here reads files.
 
 pub mod backend;
+pub mod build;
 pub mod condensed;
 pub mod controller;
 pub mod ocp;
-pub mod prediction;
 pub mod riccati;
 pub mod settings;
 pub mod slsqp;
 pub mod sqp;
 
+pub use ocp::prediction;
+
 pub use backend::{
-    BackendSettings, Iterate, OptimizerBackend, PhaseTimes, SolveError, SolveReport, SolveStatus,
-    Violation,
+    Iterate, OptimizerBackend, PhaseTimes, SolveError, SolveReport, SolveStatus, Violation,
 };
+pub use build::BackendSettings;
 pub use controller::{ControlOutput, ControllerError, HorizonReference, NmpcController, RefPoint};
 pub use ocp::{Ocp, OcpInstance, StageInstance, StageLinearization, StageSpec, OCP_SCHEMA};
 pub use riccati::RiccatiBackend;

@@ -61,8 +61,8 @@
 //! Multipliers are returned in the layout of the `sqp` backend so the outer
 //! SQP (convergence test, merit line search, RTI) is shared verbatim.
 
+use crate::ocp::prediction::split;
 use crate::ocp::{Ocp, StageLinearization};
-use crate::prediction::split;
 use crate::sqp::{QpOutcome, QpStep, QpSubsolver, SqpCore, SqpSettings};
 use crate::{Mat10, Mat10x5, Vec10, Vec5};
 use biped_model::{r_matrix, relative_angles, Mat5};

@@ -45,8 +45,8 @@
 //! problem). SLSQP is the reference backend for comparisons, not for long
 //! real-time runs.
 
-use crate::backend::{check_positive, SolveError};
-use crate::settings::{invalid, SettingsError};
+use crate::backend::SolveError;
+use crate::settings::problem::{check_positive, invalid, SettingsError};
 use serde::{Deserialize, Serialize};
 
 /// Settings of the `slsqp` backend. Every field has a default.
@@ -124,11 +124,10 @@ pub use imp::SlsqpBackend;
 mod imp {
     use super::SlsqpSettings;
     use crate::backend::{
-        Iterate, OptimizerBackend, PhaseTimes, SolveError, SolveReport, SolveStatus,
+        cold_start, Iterate, OptimizerBackend, PhaseTimes, SolveError, SolveReport, SolveStatus,
     };
+    use crate::ocp::prediction::{split, PredictionWorkspace};
     use crate::ocp::{Ocp, StageLinearization};
-    use crate::prediction::{split, PredictionWorkspace};
-    use crate::sqp::cold_start;
     use crate::{Vec10, Vec5};
     use biped_model::{r_matrix, relative_angles};
     use nalgebra::DMatrix;
@@ -588,7 +587,7 @@ mod imp {
 #[cfg(all(test, feature = "slsqp"))]
 mod tests {
     use crate::ocp::{Ocp, OcpInstance};
-    use crate::settings::Softness;
+    use crate::settings::problem::Softness;
 
     #[test]
     fn gradients_match_finite_differences() {

@@ -47,11 +47,12 @@
 //! The real-time-iteration mode takes `rti_steps` full SQP steps per tick.
 
 use crate::backend::{
-    check_positive, Iterate, OptimizerBackend, PhaseTimes, SolveError, SolveReport, SolveStatus,
+    all_finite, cold_start, Iterate, OptimizerBackend, PhaseTimes, SolveError, SolveReport,
+    SolveStatus,
 };
+use crate::ocp::prediction::{split, PredictionWorkspace};
 use crate::ocp::{Ocp, StageLinearization};
-use crate::prediction::{split, PredictionWorkspace};
-use crate::settings::{invalid, SettingsError};
+use crate::settings::problem::{check_positive, invalid, SettingsError};
 use crate::{Vec10, Vec5};
 use biped_model::{relative_angles, Mat5};
 use clarabel::algebra::CscMatrix;
@@ -961,23 +962,6 @@ fn merit_multiplier(ocp: &Ocp, y: &[f64]) -> f64 {
         }
     }
     m
-}
-
-fn all_finite(v: &[Vec10]) -> bool {
-    v.iter().all(|x| x.iter().all(|a| a.is_finite()))
-}
-
-/// Initialize an iterate that does not fit: torques = clipped reference,
-/// states = rollout (or x0 repeated if the rollout fails).
-pub(crate) fn cold_start(ocp: &Ocp, ws: &mut PredictionWorkspace, it: &mut Iterate) {
-    it.u = ocp.tau_ref.iter().map(|t| ocp.clip_tau(t)).collect();
-    it.x = vec![ocp.x0; ocp.np()];
-    let mut xs = vec![Vec10::zeros(); ocp.np()];
-    if ocp.rollout(ws, &it.u, &mut xs).is_ok() && all_finite(&xs) {
-        it.x = xs;
-    }
-    it.lambda_dyn = vec![Vec10::zeros(); ocp.np()];
-    it.valid = true;
 }
 
 /// `∇f(z)ᵀ Δz` of the objective.

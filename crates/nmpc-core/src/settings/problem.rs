@@ -1,7 +1,8 @@
-//! Controller settings: horizon, weights, limits, integrator, torque reference
-//! and the backend choice. Serde/RON, validated with errors that name the field.
+//! The problem's settings: horizon, weights, limits (hard or soft),
+//! integrator and torque reference, and the error type of every settings
+//! check. Serde/RON, validated with errors that name the field. Nothing here
+//! knows a backend (the backend choice is in [`super::nmpc`]).
 
-use crate::backend::BackendSettings;
 use crate::{Mat5, Vec5};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -20,6 +21,7 @@ pub enum SettingsError {
     },
 }
 
+/// A [`SettingsError::Invalid`] naming `field`.
 pub(crate) fn invalid(field: impl Into<String>, reason: impl Into<String>) -> SettingsError {
     SettingsError::Invalid {
         field: field.into(),
@@ -77,7 +79,7 @@ impl WeightMatrix {
         }
     }
 
-    fn validate(&self, field: &str, definite: bool) -> Result<(), SettingsError> {
+    pub(crate) fn validate(&self, field: &str, definite: bool) -> Result<(), SettingsError> {
         let m = self.matrix();
         if !m.iter().all(|x| x.is_finite()) {
             return Err(invalid(field, "all entries must be finite"));
@@ -256,65 +258,14 @@ pub enum TorqueReference {
     InverseDynamics,
 }
 
-/// Settings of the NMPC.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct NmpcSettings {
-    /// Horizon.
-    pub horizon: HorizonSettings,
-    /// Prediction integrator.
-    pub integrator: IntegratorSettings,
-    /// Cost weights.
-    pub weights: Weights,
-    /// Torque reference of the cost.
-    pub torque_reference: TorqueReference,
-    /// Limits.
-    pub limits: Limits,
-    /// Optimizer backend and its settings.
-    pub solver: BackendSettings,
-}
-
-impl NmpcSettings {
-    /// Validate every field.
-    ///
-    /// # Errors
-    /// [`SettingsError`] naming the field.
-    pub fn validate(&self) -> Result<(), SettingsError> {
-        let h = &self.horizon;
-        if h.nc < 1 {
-            return Err(invalid("horizon.nc", "must be at least 1"));
-        }
-        if h.np < h.nc {
-            return Err(invalid(
-                "horizon.np",
-                format!("Np = {} must be >= Nc = {}", h.np, h.nc),
-            ));
-        }
-        if h.np > 1000 {
-            return Err(invalid("horizon.np", "must be at most 1000"));
-        }
-        if !(h.dt.is_finite() && h.dt > 0.0) {
-            return Err(invalid(
-                "horizon.dt",
-                format!("must be a finite number > 0, got {}", h.dt),
-            ));
-        }
-        if self.integrator.substeps < 1 {
-            return Err(invalid("integrator.substeps", "must be at least 1"));
-        }
-        self.weights.w1.validate("weights.w1", true)?;
-        self.weights.w2.validate("weights.w2", false)?;
-        self.limits.validate("limits")?;
-        if let BackendSettings::Sqp(sq) = &self.solver {
-            if sq.qp_form == crate::sqp::QpForm::Condensed
-                && self.limits.q_soft.iter().any(|s| s.penalty().is_some())
-            {
-                return Err(invalid(
-                    "solver.qp_form",
-                    "the condensed QP form does not support soft limits (limits.q_soft): use Sparse",
-                ));
-            }
-        }
-        self.solver.validate()
+/// `Ok` when `v` is finite and > 0, else an error naming `field`.
+pub(crate) fn check_positive(field: &str, v: f64) -> Result<(), SettingsError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(
+            field,
+            format!("must be a finite number > 0, got {v}"),
+        ))
     }
 }

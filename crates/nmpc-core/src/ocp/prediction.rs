@@ -19,7 +19,7 @@
 //! few hundred milliseconds the drift of the acceleration-level constraint is
 //! negligible, and the simulator, not the prediction, owns drift control.
 
-use crate::settings::{IntegratorMethod, IntegratorSettings};
+use crate::settings::problem::{IntegratorMethod, IntegratorSettings};
 use crate::{Mat10, Mat10x5, Vec10};
 use biped_model::{
     actuator_to_generalized, r_matrix, switch_vector, BipedData, BipedModel, DynamicsError, Mat5,

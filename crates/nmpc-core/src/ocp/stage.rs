@@ -1,0 +1,123 @@
+//! One stage of the OCP, `x_{j+1} = Φ_j(x_j, τ_{σ(j)})`: its evaluation, its
+//! linearization `(Φ_j, A_j = ∂Φ_j/∂x_j, B_j = ∂Φ_j/∂τ)` (the impact map's
+//! Jacobian chained in front of the integrator's when the stage starts with a
+//! touchdown), and the rollout of the whole horizon.
+
+use super::prediction::{impact_switch, integrate, PredictionWorkspace};
+use super::Ocp;
+use crate::{Mat10, Mat10x5, Vec10};
+use biped_model::{DynamicsError, Vec5};
+
+/// Evaluation of one stage: end state and Jacobians.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StageLinearization {
+    /// `Φ_j(x_j, u)`.
+    pub x_next: Vec10,
+    /// `∂Φ_j/∂x_j`.
+    pub a: Mat10,
+    /// `∂Φ_j/∂τ`.
+    pub b: Mat10x5,
+}
+
+impl Default for StageLinearization {
+    fn default() -> Self {
+        Self {
+            x_next: Vec10::zeros(),
+            a: Mat10::zeros(),
+            b: Mat10x5::zeros(),
+        }
+    }
+}
+
+impl Ocp {
+    /// Evaluate stage `j` at `(x, u)` (no Jacobians).
+    ///
+    /// # Errors
+    /// [`DynamicsError`] from the model.
+    pub fn stage(
+        &self,
+        ws: &mut PredictionWorkspace,
+        j: usize,
+        x: &Vec10,
+        u: &Vec5,
+    ) -> Result<Vec10, DynamicsError> {
+        let s = &self.stages[j];
+        let xs = if s.impact_at_start {
+            impact_switch(&self.model, &mut ws.data, x, None)?
+        } else {
+            *x
+        };
+        integrate(
+            &self.model,
+            ws,
+            &self.integrator,
+            s.phase,
+            &xs,
+            u,
+            self.dt,
+            None,
+        )
+    }
+
+    /// Evaluate and linearize stage `j` at `(x, u)`.
+    ///
+    /// # Errors
+    /// [`DynamicsError`] from the model.
+    pub fn linearize_stage(
+        &self,
+        ws: &mut PredictionWorkspace,
+        j: usize,
+        x: &Vec10,
+        u: &Vec5,
+        out: &mut StageLinearization,
+    ) -> Result<(), DynamicsError> {
+        let s = &self.stages[j];
+        if s.impact_at_start {
+            let mut d = Mat10::zeros();
+            let xs = impact_switch(&self.model, &mut ws.data, x, Some(&mut d))?;
+            let mut a = Mat10::zeros();
+            out.x_next = integrate(
+                &self.model,
+                ws,
+                &self.integrator,
+                s.phase,
+                &xs,
+                u,
+                self.dt,
+                Some((&mut a, &mut out.b)),
+            )?;
+            out.a = a * d;
+        } else {
+            out.x_next = integrate(
+                &self.model,
+                ws,
+                &self.integrator,
+                s.phase,
+                x,
+                u,
+                self.dt,
+                Some((&mut out.a, &mut out.b)),
+            )?;
+        }
+        Ok(())
+    }
+
+    /// Forward simulation of the prediction under `u` from `x_0`, writing
+    /// `x_1..x_Np` into `xs`.
+    ///
+    /// # Errors
+    /// [`DynamicsError`] from the model.
+    pub fn rollout(
+        &self,
+        ws: &mut PredictionWorkspace,
+        u: &[Vec5],
+        xs: &mut [Vec10],
+    ) -> Result<(), DynamicsError> {
+        let mut x = self.x0;
+        for j in 0..self.np() {
+            x = self.stage(ws, j, &x, &u[self.input_index(j)])?;
+            xs[j] = x;
+        }
+        Ok(())
+    }
+}
