@@ -5,9 +5,13 @@
 //! and the backends depend on each other in one direction only.
 
 use crate::backend::{OptimizerBackend, SolveError};
+use crate::qp::clarabel_condensed::CondensedQp;
+use crate::qp::clarabel_sparse::SqpBackend;
+use crate::qp::riccati_ipm::RiccatiBackend;
 use crate::settings::problem::SettingsError;
 use crate::slsqp::SlsqpSettings;
-use crate::sqp::{QpForm, SqpBackend, SqpCore, SqpSettings};
+use crate::sqp::core::SqpCore;
+use crate::sqp::settings::{QpForm, SqpSettings};
 use serde::{Deserialize, Serialize};
 
 /// Backend choice, with its settings (the scenario's `solver` field).
@@ -53,13 +57,11 @@ impl BackendSettings {
                 QpForm::Sparse => Ok(Box::new(SqpBackend::new(s.clone()))),
                 QpForm::Condensed => Ok(Box::new(SqpCore::with_subsolver(
                     s.clone(),
-                    crate::condensed::CondensedQp::default(),
+                    CondensedQp::default(),
                 ))),
             },
             BackendSettings::Slsqp(s) => crate::slsqp::build(s.clone()),
-            BackendSettings::Riccati(s) => {
-                Ok(Box::new(crate::riccati::RiccatiBackend::new(s.clone())))
-            }
+            BackendSettings::Riccati(s) => Ok(Box::new(RiccatiBackend::new(s.clone()))),
         }
     }
 }

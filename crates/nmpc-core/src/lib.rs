@@ -35,15 +35,16 @@
 
 pub mod backend;
 pub mod build;
-pub mod condensed;
 pub mod controller;
 pub mod ocp;
-pub mod riccati;
+pub mod qp;
 pub mod settings;
 pub mod slsqp;
 pub mod sqp;
 
 pub use ocp::prediction;
+pub use qp::clarabel_condensed as condensed;
+pub use qp::riccati_ipm as riccati;
 
 pub use backend::{
     Iterate, OptimizerBackend, PhaseTimes, SolveError, SolveReport, SolveStatus, Violation,
@@ -51,7 +52,7 @@ pub use backend::{
 pub use build::BackendSettings;
 pub use controller::{ControlOutput, ControllerError, HorizonReference, NmpcController, RefPoint};
 pub use ocp::{Ocp, OcpInstance, StageInstance, StageLinearization, StageSpec, OCP_SCHEMA};
-pub use riccati::RiccatiBackend;
+pub use qp::riccati_ipm::RiccatiBackend;
 pub use settings::{
     HorizonSettings, IntegratorMethod, IntegratorSettings, Limits, NmpcSettings, SettingsError,
     Softness, TorqueReference, WeightMatrix, Weights,

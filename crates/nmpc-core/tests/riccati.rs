@@ -182,7 +182,7 @@ fn rti_preparation_then_feedback_equals_a_plain_rti_step() {
 
 use nmpc_core::prediction::PredictionWorkspace;
 use nmpc_core::riccati::RiccatiQp;
-use nmpc_core::sqp::{ClarabelQp, QpOutcome, QpStep, QpSubsolver};
+use nmpc_core::sqp::{ClarabelQp, QpData, QpOutcome, QpStep, QpSubsolver};
 
 fn load_fixture(name: &str) -> Ocp {
     let path = format!("{}/tests/fixtures/{name}.json", env!("CARGO_MANIFEST_DIR"));
@@ -216,14 +216,22 @@ fn qp_steps(ocp: &Ocp, s: &SqpSettings) -> ((QpOutcome, QpStep), (QpOutcome, QpS
         gaps[j] = lin[j].x_next - x[j];
         xp = x[j];
     }
+    let data = QpData {
+        ocp,
+        lin: &lin,
+        gaps: &gaps,
+        u: &u,
+        x: &x,
+        settings: s,
+    };
     let mut a = ClarabelQp::default();
     a.ensure(ocp, s);
     let mut sa = QpStep::default();
-    let oa = a.solve_qp(ocp, &lin, &gaps, &u, &x, s, &mut sa);
+    let oa = a.solve_qp(&data, &mut sa);
     let mut b = RiccatiQp::default();
     b.ensure(ocp, s);
     let mut sb = QpStep::default();
-    let ob = b.solve_qp(ocp, &lin, &gaps, &u, &x, s, &mut sb);
+    let ob = b.solve_qp(&data, &mut sb);
     ((oa, sa), (ob, sb), b.last_iterations())
 }
 

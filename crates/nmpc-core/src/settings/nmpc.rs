@@ -9,7 +9,7 @@ use super::problem::{
 };
 use crate::build::BackendSettings;
 use crate::ocp::{Ocp, StageSpec};
-use crate::sqp::QpForm;
+use crate::sqp::settings::QpForm;
 use crate::Vec10;
 use biped_model::{BipedModel, Phase, Vec5};
 use serde::{Deserialize, Serialize};

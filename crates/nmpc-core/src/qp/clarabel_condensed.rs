@@ -15,11 +15,11 @@
 //! SQP's KKT test needs are recovered by the backward recursion
 //! `y_{n−1} = A_nᵀ y_n − (Q Δx_n + q_n) − [Rᵀ(λ_U − λ_L); 0]`.
 
+use super::clarabel::{clarabel_outcome, clarabel_settings};
+use super::{QpData, QpLayout, QpOutcome, QpStep, QpSubsolver};
 use crate::ocp::prediction::split;
 use crate::ocp::{Ocp, StageLinearization};
-use crate::sqp::{
-    clarabel_outcome, clarabel_settings, QpOutcome, QpStep, QpSubsolver, SqpSettings,
-};
+use crate::sqp::settings::SqpSettings;
 use crate::{Vec10, Vec5};
 use biped_model::{r_matrix, relative_angles, Mat5};
 use clarabel::algebra::CscMatrix;
@@ -93,25 +93,45 @@ impl QpSubsolver for CondensedQp {
         }
     }
 
-    fn solve_qp(
-        &mut self,
-        ocp: &Ocp,
-        lin: &[StageLinearization],
-        gaps: &[Vec10],
-        u: &[Vec5],
-        x: &[Vec10],
-        st: &SqpSettings,
-        step: &mut QpStep,
-    ) -> QpOutcome {
-        let (np, nc) = (self.np, self.nc);
-        let n = 5 * nc;
+    fn solve_qp(&mut self, d: &QpData, step: &mut QpStep) -> QpOutcome {
+        let (ocp, st) = (d.ocp, d.settings);
         let reg = st.regularization;
         let qth: Mat5 = ocp.w2 * 2.0 + Mat5::identity() * reg;
-        let rr = r_matrix();
-        // sensitivities and free response
+        self.condense(ocp, d.lin, d.gaps);
+        self.fill_inputs(ocp, d.u, reg);
+        self.fill_nodes(ocp, d.x, &qth, reg);
+        self.fill_tau_rows(ocp, d.u);
+        if let Err(o) = self.run_solver(st) {
+            return o;
+        }
+        let sol = &self.solver.as_ref().expect("solver").solution;
+        let outcome = match clarabel_outcome(sol) {
+            Ok(o) => o,
+            Err(o) => return o,
+        };
+        self.write_step(d, &qth, &sol.x, &sol.z, step);
+        outcome
+    }
+
+    fn last_iterations(&self) -> usize {
+        self.iters
+    }
+
+    fn reset(&mut self) {
+        self.solver = None;
+        self.p_csc = None;
+        self.a_csc = None;
+    }
+}
+
+impl CondensedQp {
+    /// Sensitivities `S_n` and free response `f_n` of the linearized
+    /// dynamics: `Δx_n = S_n ΔU + f_n`.
+    fn condense(&mut self, ocp: &Ocp, lin: &[StageLinearization], gaps: &[Vec10]) {
+        let n = 5 * self.nc;
         self.s[0].fill(0.0);
         self.f[0] = Vec10::zeros();
-        for j in 0..np {
+        for j in 0..self.np {
             let i = ocp.input_index(j);
             let (a, b) = (&lin[j].a, &lin[j].b);
             let mut next = DMatrix::<f64>::zeros(10, n);
@@ -132,9 +152,13 @@ impl QpSubsolver for CondensedQp {
             self.s[j + 1] = next;
             self.f[j + 1] = a * self.f[j] + gaps[j];
         }
-        // Hessian and gradient
+    }
+
+    /// The torque blocks of the Hessian (`2W1 + εI`) and gradient; clears
+    /// the Hessian first.
+    fn fill_inputs(&mut self, ocp: &Ocp, u: &[Vec5], reg: f64) {
         self.h.fill(0.0);
-        for i in 0..nc {
+        for i in 0..self.nc {
             for r in 0..5 {
                 for c in 0..5 {
                     self.h[(5 * i + r, 5 * i + c)] =
@@ -146,6 +170,14 @@ impl QpSubsolver for CondensedQp {
                 self.g[5 * i + c] = gi[c];
             }
         }
+    }
+
+    /// Each node's terms `S_nᵀ Q S_n` and `S_nᵀ (Q f_n + q_n)` of the Hessian
+    /// and gradient, and its relative-angle rows `±R S_n^θ ΔU ≤ …`.
+    fn fill_nodes(&mut self, ocp: &Ocp, x: &[Vec10], qth: &Mat5, reg: f64) {
+        let qth = *qth;
+        let (np, n) = (self.np, 5 * self.nc);
+        let rr = r_matrix();
         for node in 1..=np {
             let sn = &self.s[node];
             let (th, _) = split(&x[node - 1]);
@@ -179,6 +211,11 @@ impl QpSubsolver for CondensedQp {
                 self.b[rl] = q[k] + fq[k] - ocp.q_min[k];
             }
         }
+    }
+
+    /// The torque rows `±ΔU ≤ (τ_max − τ, τ − τ_min)`.
+    fn fill_tau_rows(&mut self, ocp: &Ocp, u: &[Vec5]) {
+        let (np, nc, n) = (self.np, self.nc, 5 * self.nc);
         for i in 0..nc {
             for c in 0..5 {
                 let ru = 10 * np + 5 * i + c;
@@ -193,7 +230,12 @@ impl QpSubsolver for CondensedQp {
                 self.b[rl] = u[i][c] - ocp.tau_min[c];
             }
         }
-        // clarabel: build once, then update in place (dense fixed pattern)
+    }
+
+    /// clarabel: build once, then update in place (dense fixed pattern);
+    /// then solve. `Err` when the solver cannot be set up.
+    fn run_solver(&mut self, st: &SqpSettings) -> Result<(), QpOutcome> {
+        let (np, nc) = (self.np, self.nc);
         let ok = match (&mut self.solver, &mut self.p_csc, &mut self.a_csc) {
             (Some(sv), Some(p), Some(a)) => {
                 refill(p, &self.h, true);
@@ -212,7 +254,7 @@ impl QpSubsolver for CondensedQp {
             let cones = [SupportedConeT::NonnegativeConeT(10 * np + 10 * nc)];
             match DefaultSolver::new(&p, &self.g, &a, &self.b, &cones, settings) {
                 Ok(sv) => self.solver = Some(sv),
-                Err(e) => return QpOutcome::Failed(format!("clarabel setup: {e:?}")),
+                Err(e) => return Err(QpOutcome::Failed(format!("clarabel setup: {e:?}"))),
             }
             self.p_csc = Some(p);
             self.a_csc = Some(a);
@@ -220,38 +262,43 @@ impl QpSubsolver for CondensedQp {
         let sv = self.solver.as_mut().expect("solver");
         sv.solve();
         self.iters = sv.solution.iterations as usize;
-        let sol = &sv.solution;
-        let outcome = match clarabel_outcome(sol) {
-            Ok(o) => o,
-            Err(o) => return o,
-        };
-        // step
+        Ok(())
+    }
+
+    /// The step from the torque solution `sol_x` (states by the
+    /// sensitivities), and the multipliers `[dyn | qU | qL | τU | τL]` as in
+    /// the sparse form: the inequality ones from `sol_z`, the dynamics ones
+    /// by the backward recursion.
+    fn write_step(&self, d: &QpData, qth: &Mat5, sol_x: &[f64], sol_z: &[f64], step: &mut QpStep) {
+        let (ocp, reg, qth) = (d.ocp, d.settings.regularization, *qth);
+        let (np, nc, n) = (self.np, self.nc, 5 * self.nc);
+        let rr = r_matrix();
         step.du.resize(nc, Vec5::zeros());
         step.dx.resize(np, Vec10::zeros());
         for i in 0..nc {
-            step.du[i] = Vec5::from_fn(|c, _| sol.x[5 * i + c]);
+            step.du[i] = Vec5::from_fn(|c, _| sol_x[5 * i + c]);
         }
         for node in 1..=np {
             let mut dxn = self.f[node];
             for r in 0..10 {
                 let mut v = 0.0;
                 for col in 0..n {
-                    v += self.s[node][(r, col)] * sol.x[col];
+                    v += self.s[node][(r, col)] * sol_x[col];
                 }
                 dxn[r] += v;
             }
             step.dx[node - 1] = dxn;
         }
-        // multipliers: [dyn | qU | qL | τU | τL] as in the sparse form
+        let l = QpLayout { np, nc, ns: 0 };
         step.y.clear();
-        step.y.resize(20 * np + 10 * nc, 0.0);
-        let (q_u, q_l) = (10 * np, 15 * np);
+        step.y.resize(l.m(), 0.0);
+        let (q_u, q_l) = (l.q_upper(), l.q_lower());
         for k in 0..(10 * np + 10 * nc) {
-            step.y[10 * np + k] = sol.z[k];
+            step.y[l.dyn_rows() + k] = sol_z[k];
         }
         let mut ynext = Vec10::zeros();
         for node in (1..=np).rev() {
-            let (th, _) = split(&x[node - 1]);
+            let (th, _) = split(&d.x[node - 1]);
             let qn = (ocp.w2 * (th - ocp.stages[node - 1].theta_ref)) * 2.0;
             let (dth, dv) = split(&step.dx[node - 1]);
             let mut gnode = Vec10::zeros();
@@ -268,23 +315,12 @@ impl QpSubsolver for CondensedQp {
                 yprev[k] -= rl[k];
             }
             if node < np {
-                yprev += lin[node].a.transpose() * ynext;
+                yprev += d.lin[node].a.transpose() * ynext;
             }
             for r in 0..10 {
                 step.y[10 * (node - 1) + r] = yprev[r];
             }
             ynext = yprev;
         }
-        outcome
-    }
-
-    fn last_iterations(&self) -> usize {
-        self.iters
-    }
-
-    fn reset(&mut self) {
-        self.solver = None;
-        self.p_csc = None;
-        self.a_csc = None;
     }
 }

@@ -1,0 +1,125 @@
+//! [`QpLayout`]: where every variable and row of the SQP's QP sits.
+//!
+//! Columns `z = (Δτ_0..Δτ_{Nc−1}, Δx_1..Δx_Np, ξ)`: `5 Nc` torque steps, `10 Np`
+//! state steps, then `ns` slacks per node (node-major, `ns` soft groups).
+//! Rows, with their multipliers `y` in the same order:
+//!
+//! ```text
+//! [ dynamics 10Np | q upper 5Np | q lower 5Np | τ upper 5Nc | τ lower 5Nc | ξ ≥ 0 ns·Np ]
+//! ```
+//!
+//! Every subsolver returns its multipliers in this layout (the condensed form
+//! without the slack rows), and the SQP core reads them in it; the sparse
+//! clarabel QP also builds its matrices in it. Node `j + 1` (state `x_{j+1}`)
+//! has index `j` below.
+
+use crate::ocp::Ocp;
+
+/// `R` (relative angles `q = R θ`) as (row, col, value) entries.
+pub(crate) const R_ENTRIES: [(usize, usize, f64); 9] = [
+    (0, 0, 1.0),
+    (1, 0, 1.0),
+    (1, 1, -1.0),
+    (2, 1, 1.0),
+    (2, 2, -1.0),
+    (3, 2, 1.0),
+    (3, 3, 1.0),
+    (4, 3, 1.0),
+    (4, 4, -1.0),
+];
+
+/// Column and row offsets of the multiple-shooting QP of a problem with
+/// `np` nodes, `nc` free inputs and `ns` soft groups.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct QpLayout {
+    /// Prediction horizon `Np`.
+    pub np: usize,
+    /// Control horizon `Nc`.
+    pub nc: usize,
+    /// Number of soft groups (slacks per node).
+    pub ns: usize,
+}
+
+impl QpLayout {
+    /// The layout of `ocp`'s QP.
+    pub fn of(ocp: &Ocp) -> Self {
+        Self {
+            np: ocp.np(),
+            nc: ocp.nc(),
+            ns: ocp.n_soft(),
+        }
+    }
+
+    /// Number of variables (columns).
+    pub fn n(&self) -> usize {
+        5 * self.nc + 10 * self.np + self.ns * self.np
+    }
+
+    /// Number of rows (and multipliers).
+    pub fn m(&self) -> usize {
+        20 * self.np + 10 * self.nc + self.ns * self.np
+    }
+
+    /// First column of `Δx_1` (= number of torque columns).
+    pub fn x_col(&self) -> usize {
+        5 * self.nc
+    }
+
+    /// First slack column (= number of step columns).
+    pub fn xi_col(&self) -> usize {
+        5 * self.nc + 10 * self.np
+    }
+
+    /// Number of dynamics rows (they come first).
+    pub fn dyn_rows(&self) -> usize {
+        10 * self.np
+    }
+
+    /// First row of the upper relative-angle limits.
+    pub fn q_upper(&self) -> usize {
+        10 * self.np
+    }
+
+    /// First row of the lower relative-angle limits.
+    pub fn q_lower(&self) -> usize {
+        15 * self.np
+    }
+
+    /// First row of the upper torque limits.
+    pub fn tau_upper(&self) -> usize {
+        20 * self.np
+    }
+
+    /// First row of the lower torque limits.
+    pub fn tau_lower(&self) -> usize {
+        20 * self.np + 5 * self.nc
+    }
+
+    /// First row of `ξ ≥ 0` (= number of rows without the slack rows).
+    pub fn xi_rows(&self) -> usize {
+        20 * self.np + 10 * self.nc
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::QpLayout;
+
+    #[test]
+    fn blocks_tile_the_rows_and_columns() {
+        let l = QpLayout {
+            np: 7,
+            nc: 3,
+            ns: 2,
+        };
+        assert_eq!(l.x_col(), 15);
+        assert_eq!(l.xi_col(), 15 + 70);
+        assert_eq!(l.n(), l.xi_col() + 2 * 7);
+        assert_eq!(l.q_upper(), l.dyn_rows());
+        assert_eq!(l.q_lower(), l.q_upper() + 5 * 7);
+        assert_eq!(l.tau_upper(), l.q_lower() + 5 * 7);
+        assert_eq!(l.tau_lower(), l.tau_upper() + 5 * 3);
+        assert_eq!(l.xi_rows(), l.tau_lower() + 5 * 3);
+        assert_eq!(l.m(), l.xi_rows() + 2 * 7);
+    }
+}

@@ -1,0 +1,264 @@
+//! The SQP's measures of an iterate and its globalization.
+//!
+//! Termination, as IPOPT: primal infeasibility (largest defect or hard bound
+//! violation) ≤ `tol_primal`, scaled stationarity `‖∇f + ∇cᵀy‖∞ / s_d ≤ tol_dual`
+//! with `s_d = max(100, ‖y‖₁/m)/100` (over all rows but `ξ ≥ 0`, whose
+//! multiplier is eliminated from the ξ-stationarity), and complementarity
+//! ≤ `tol_compl` ([`kkt_measures`]).
+//!
+//! Globalization: a backtracking line search ([`LineSearch`]) on the exact
+//! L1 merit `φ(z) = f(z) + μ (‖d‖₁ + ‖hard bound violations‖₁)` with `μ`
+//! above the largest multiplier of those rows ([`merit_multiplier`]; Armijo
+//! condition on the directional derivative `∇fᵀΔz − μ ·infeasibility`); `f`
+//! includes the soft-limit penalty at the excess, whose model decrease is
+//! bounded by convexity as `P_QP(ξ) − P(z)`.
+
+use crate::backend::all_finite;
+use crate::ocp::prediction::{split, PredictionWorkspace};
+use crate::ocp::{Ocp, StageLinearization};
+use crate::qp::layout::R_ENTRIES;
+use crate::qp::{QpLayout, QpStep};
+use crate::sqp::settings::SqpSettings;
+use crate::{Vec10, Vec5};
+use biped_model::relative_angles;
+
+/// Scaled stationarity, complementarity of the multipliers `y` at the
+/// linearization point, and the max bound violation.
+pub(crate) fn kkt_measures(
+    ocp: &Ocp,
+    u: &[Vec5],
+    x: &[Vec10],
+    lin: &[StageLinearization],
+    y: &[f64],
+) -> (f64, f64) {
+    let l = QpLayout::of(ocp);
+    let (np, nc) = (l.np, l.nc);
+    let (q_u, q_l, t_u, t_l) = (l.q_upper(), l.q_lower(), l.tau_upper(), l.tau_lower());
+    let yd = |j: usize| Vec10::from_fn(|r, _| y[10 * j + r]);
+    let mut res: f64 = 0.0;
+    for i in 0..nc {
+        let mut g = (ocp.w1 * (u[i] - ocp.tau_ref[i])) * 2.0;
+        for j in 0..np {
+            if ocp.input_index(j) == i {
+                g -= lin[j].b.transpose() * yd(j);
+            }
+        }
+        for c in 0..5 {
+            g[c] += y[t_u + 5 * i + c] - y[t_l + 5 * i + c];
+        }
+        res = res.max(g.amax());
+    }
+    for node in 1..=np {
+        let j = node - 1;
+        let (th, _) = split(&x[j]);
+        let mut g = Vec10::zeros();
+        let gt = (ocp.w2 * (th - ocp.stages[j].theta_ref)) * 2.0;
+        g.fixed_rows_mut::<5>(0).copy_from(&gt);
+        g += yd(j);
+        if node < np {
+            g -= lin[node].a.transpose() * yd(node);
+        }
+        for &(k, c, v) in R_ENTRIES.iter() {
+            g[c] += v * (y[q_u + 5 * j + k] - y[q_l + 5 * j + k]);
+        }
+        res = res.max(g.amax());
+    }
+    // IPOPT's scaling s_d over the multipliers, without those of `ξ ≥ 0`
+    // (eliminated below; they equal l1 wherever a soft limit is inactive and
+    // would loosen the tolerances by the penalty's size)
+    let y_rows = &y[..l.xi_rows()];
+    let m = y_rows.len().max(1) as f64;
+    let y1: f64 = y_rows.iter().map(|v| v.abs()).sum();
+    let sd = (100.0f64).max(y1 / m) / 100.0;
+    // per node: soft groups' stationarity in ξ, l1 + 2 l2 ξ − y_up − y_lo −
+    // y_ξ = 0 with y_ξ ≥ 0, y_ξ ξ = 0, at the best slack ξ = excess(q). The
+    // multiplier y_ξ of `ξ ≥ 0` is eliminated (its best value is max(0, rest)
+    // when ξ = 0 and 0 when ξ > 0): an interior point leaves `ξ ≥ 0` rows
+    // that are weakly active (l1 = 0, ξ = 0) with y_ξ ≈ ξ ≈ √μ, which must
+    // not read as a dual residual. Then complementarity y_i · slack_i of the
+    // q rows (relaxed by ξ for soft groups) and of the torque rows.
+    let mut compl: f64 = 0.0;
+    for j in 0..np {
+        let q = relative_angles(&split(&x[j]).0);
+        let mut xi = [0.0f64; 5];
+        for (k, l1, l2) in ocp.soft_groups() {
+            xi[k] = ocp.q_excess(k, q[k]);
+            let rest = l1 + 2.0 * l2 * xi[k] - y[q_u + 5 * j + k] - y[q_l + 5 * j + k];
+            let r = if xi[k] > 0.0 {
+                rest.abs()
+            } else {
+                (-rest).max(0.0)
+            };
+            res = res.max(r);
+        }
+        for k in 0..5 {
+            compl = compl.max((y[q_u + 5 * j + k] * (ocp.q_max[k] + xi[k] - q[k]).max(0.0)).abs());
+            compl = compl.max((y[q_l + 5 * j + k] * (q[k] - ocp.q_min[k] + xi[k]).max(0.0)).abs());
+        }
+    }
+    for i in 0..nc {
+        for c in 0..5 {
+            compl = compl.max((y[t_u + 5 * i + c] * (ocp.tau_max[c] - u[i][c]).max(0.0)).abs());
+            compl = compl.max((y[t_l + 5 * i + c] * (u[i][c] - ocp.tau_min[c]).max(0.0)).abs());
+        }
+    }
+    (res / sd, compl / sd)
+}
+
+/// L1 infeasibility: defects and bound violations (hard limits only; the
+/// soft groups' excess is a slack, priced in the objective).
+pub(crate) fn infeasibility_l1(ocp: &Ocp, u: &[Vec5], x: &[Vec10], gaps: &[Vec10]) -> f64 {
+    let mut s = 0.0;
+    for g in gaps {
+        s += g.iter().map(|v| v.abs()).sum::<f64>();
+    }
+    for ui in u {
+        for k in 0..5 {
+            s += (ui[k] - ocp.tau_max[k]).max(0.0) + (ocp.tau_min[k] - ui[k]).max(0.0);
+        }
+    }
+    for xj in x {
+        let (th, _) = split(xj);
+        let q = relative_angles(&th);
+        for k in (0..5).filter(|&k| ocp.is_hard(k)) {
+            s += (q[k] - ocp.q_max[k]).max(0.0) + (ocp.q_min[k] - q[k]).max(0.0);
+        }
+    }
+    s
+}
+
+/// Penalty `Σ l1 ξ + l2 ξ²` of the QP's slacks (layout of [`QpStep::xi`]).
+pub(crate) fn qp_slack_penalty(ocp: &Ocp, xi: &[f64]) -> f64 {
+    let ns = ocp.n_soft();
+    if ns == 0 {
+        return 0.0;
+    }
+    let mut c = 0.0;
+    for row in xi.chunks(ns) {
+        for (g, (_, l1, l2)) in ocp.soft_groups().enumerate() {
+            let v = row[g].max(0.0);
+            c += l1 * v + l2 * v * v;
+        }
+    }
+    c
+}
+
+/// Largest multiplier of the rows the merit's infeasibility measures:
+/// dynamics, hard q limits, torque limits (the soft rows always hold).
+pub(crate) fn merit_multiplier(ocp: &Ocp, y: &[f64]) -> f64 {
+    let l = QpLayout::of(ocp);
+    let (q_u, q_l) = (l.q_upper(), l.q_lower());
+    let mut m = y[..l.dyn_rows()]
+        .iter()
+        .chain(&y[l.tau_upper()..l.xi_rows()])
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    for j in 0..l.np {
+        for k in (0..5).filter(|&k| ocp.is_hard(k)) {
+            m = m
+                .max(y[q_u + 5 * j + k].abs())
+                .max(y[q_l + 5 * j + k].abs());
+        }
+    }
+    m
+}
+
+/// `∇f(z)ᵀ Δz` of the objective.
+pub(crate) fn grad_dot_step(ocp: &Ocp, u: &[Vec5], x: &[Vec10], du: &[Vec5], dx: &[Vec10]) -> f64 {
+    let mut g = 0.0;
+    for i in 0..u.len() {
+        g += ((ocp.w1 * (u[i] - ocp.tau_ref[i])) * 2.0).dot(&du[i]);
+    }
+    for j in 0..x.len() {
+        let (th, _) = split(&x[j]);
+        let (dth, _) = split(&dx[j]);
+        g += ((ocp.w2 * (th - ocp.stages[j].theta_ref)) * 2.0).dot(&dth);
+    }
+    g
+}
+/// The trial points of the line search (workspace, sized to the problem).
+#[derive(Default)]
+pub(crate) struct LineSearch {
+    /// Trial torques.
+    pub(crate) u: Vec<Vec5>,
+    /// Trial states.
+    pub(crate) x: Vec<Vec10>,
+    /// Defects at the trial point.
+    pub(crate) gaps: Vec<Vec10>,
+}
+
+impl LineSearch {
+    /// Workspace for `np` nodes and `nc` inputs.
+    pub(crate) fn new(np: usize, nc: usize) -> Self {
+        Self {
+            u: vec![Vec5::zeros(); nc],
+            x: vec![Vec10::zeros(); np],
+            gaps: vec![Vec10::zeros(); np],
+        }
+    }
+
+    /// Backtracking from `α = 1` (halving) on the L1 merit with weight `mu`
+    /// along `step` from `(u, x)` with defects `gaps`, until the Armijo
+    /// condition holds or `α ≤ min_step`; returns `α`. Each trial rolls the
+    /// stages out once (`evals += Np`).
+    pub(crate) fn backtrack(
+        &mut self,
+        ocp: &Ocp,
+        ws: &mut PredictionWorkspace,
+        (u, x, gaps): (&[Vec5], &[Vec10], &[Vec10]),
+        step: &QpStep,
+        mu: f64,
+        s: &SqpSettings,
+        evals: &mut usize,
+    ) -> f64 {
+        let (np, nc) = (ocp.np(), ocp.nc());
+        let du = |i: usize| step.du[i];
+        let dx = |j: usize| step.dx[j];
+        let mut alpha = 1.0;
+        let f0 = ocp.cost(u, x);
+        let inf0 = infeasibility_l1(ocp, u, x, gaps);
+        let phi0 = f0 + mu * inf0;
+        // the soft penalty is convex along the step and the QP's
+        // slacks bound the excess at the full step, so
+        // P(α) ≤ P(0) + α (P_qp − P(0)): a valid model decrease
+        let pen_step = if ocp.has_soft() {
+            qp_slack_penalty(ocp, &step.xi) - ocp.slack_penalty(x)
+        } else {
+            0.0
+        };
+        let grad_dz = grad_dot_step(ocp, u, x, &step.du, &step.dx) + pen_step;
+        let dphi = grad_dz - mu * inf0;
+        loop {
+            for i in 0..nc {
+                self.u[i] = u[i] + du(i) * alpha;
+            }
+            for j in 0..np {
+                self.x[j] = x[j] + dx(j) * alpha;
+            }
+            let mut ok = true;
+            let mut xp = ocp.x0;
+            for j in 0..np {
+                match ocp.stage(ws, j, &xp, &self.u[ocp.input_index(j)]) {
+                    Ok(xn) => self.gaps[j] = xn - self.x[j],
+                    Err(_) => {
+                        ok = false;
+                        break;
+                    }
+                }
+                xp = self.x[j];
+            }
+            *evals += np;
+            if ok && all_finite(&self.gaps) {
+                let f = ocp.cost(&self.u, &self.x);
+                let inf = infeasibility_l1(ocp, &self.u, &self.x, &self.gaps);
+                let phi = f + mu * inf;
+                if phi <= phi0 + s.armijo * alpha * dphi.min(0.0) || alpha <= s.min_step {
+                    break;
+                }
+            } else if alpha <= s.min_step {
+                break;
+            }
+            alpha *= 0.5;
+        }
+        alpha
+    }
+}
