@@ -30,8 +30,14 @@
 //! `GravityCompensation` and `InverseDynamics` of the reference (minimum norm
 //! in DSP), the recommended default.
 //!
-//! Architecture invariant: only this crate's backend modules import clarabel
-//! or nlopt; nothing here reads files.
+//! Layout: the problem ([`ocp`], [`settings`]), the trait ([`backend`]), the
+//! SQP shared by `sqp` and `riccati` ([`sqp`]), its QP subsolvers ([`qp`]),
+//! NLopt ([`slsqp`]), building a backend from its settings ([`build`]) and
+//! the controller ([`controller`]).
+//!
+//! Architecture invariant: only the clarabel subsolvers (`qp/clarabel*.rs`)
+//! import clarabel and only [`slsqp`] imports nlopt; the Riccati subsolver
+//! uses nalgebra only; nothing here reads files.
 
 pub mod backend;
 pub mod build;

@@ -251,8 +251,9 @@ impl RiccatiQp {
         m
     }
 
-    /// ---- interior point (Mehrotra), infeasible start at Δ = 0: iterate
-    /// until the residuals, the dual scale and the gap are below `qp_tol`.
+    /// The interior point (Mehrotra), infeasible start at Δ = 0: iterate
+    /// until the residuals, the dual scale and the gap are below `qp_tol`
+    /// (at most `qp_max_iter` iterations).
     fn interior_point<const SOFT: bool>(
         &mut self,
         s: &SqpSettings,
