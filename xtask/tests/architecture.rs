@@ -180,7 +180,11 @@ fn the_project_names_no_absolute_machine_path() {
     text_files(&root(), &mut files);
     assert!(files.len() > 20);
     // built from pieces so that this file does not match itself
-    let needles = [["/", "work/"].concat(), ["/", "root/"].concat(), ["/", "home/"].concat()];
+    let needles = [
+        ["/", "work/"].concat(),
+        ["/", "root/"].concat(),
+        ["/", "home/"].concat(),
+    ];
     for f in files {
         let text = std::fs::read_to_string(&f).unwrap_or_default();
         for n in &needles {

@@ -124,7 +124,11 @@ fn a_touchdown_drops_the_preparation_of_the_regular_next_tick() {
     let oa = a.tick(&input(&m, 0.01)).control;
     let ob = b.tick(&input(&m, 0.01)).control;
     let prep = |o: &nmpc_core::ControlOutput| o.report.as_ref().unwrap().times.preparation;
-    assert_eq!(prep(&oa), 0.0, "a used a preparation a touchdown had dropped");
+    assert_eq!(
+        prep(&oa),
+        0.0,
+        "a used a preparation a touchdown had dropped"
+    );
     assert!(prep(&ob) > 0.0, "b should have used its preparation");
 }
 
@@ -133,7 +137,9 @@ fn bad_settings_are_named() {
     let (model, reference, m) = setup();
     let mut s = settings(true, SqpMode::Converged);
     s.control_period = 0.0;
-    let e = ControlLaw::new(model.clone(), &s, reference.clone(), &m).err().unwrap();
+    let e = ControlLaw::new(model.clone(), &s, reference.clone(), &m)
+        .err()
+        .unwrap();
     assert!(matches!(e, LawError::ControlPeriod(_)));
     assert!(e.to_string().contains("control_period"), "{e}");
     let bad = Measurement::new(Vec5::repeat(f64::NAN), Vec5::zeros());

@@ -30,29 +30,38 @@
 //! `GravityCompensation` and `InverseDynamics` of the reference (minimum norm
 //! in DSP), the recommended default.
 //!
-//! Architecture invariant: only this crate's backend modules import clarabel
-//! or nlopt; nothing here reads files.
+//! Layout: the problem ([`ocp`], [`settings`]), the trait ([`backend`]), the
+//! SQP shared by `sqp` and `riccati` ([`sqp`]), its QP subsolvers ([`qp`]),
+//! NLopt ([`slsqp`]), building a backend from its settings ([`build`]) and
+//! the controller ([`controller`]).
+//!
+//! Architecture invariant: only the clarabel subsolvers (`qp/clarabel*.rs`)
+//! import clarabel and only [`slsqp`] imports nlopt; the Riccati subsolver
+//! uses nalgebra only; nothing here reads files.
 
 pub mod backend;
-pub mod condensed;
+pub mod build;
 pub mod controller;
 pub mod ocp;
-pub mod prediction;
-pub mod riccati;
+pub mod qp;
 pub mod settings;
 pub mod slsqp;
 pub mod sqp;
 
+pub use ocp::prediction;
+pub use qp::clarabel_condensed as condensed;
+pub use qp::riccati_ipm as riccati;
+
 pub use backend::{
-    BackendSettings, Iterate, OptimizerBackend, PhaseTimes, SolveError, SolveReport, SolveStatus,
-    Violation,
+    Iterate, OptimizerBackend, PhaseTimes, SolveError, SolveReport, SolveStatus, Violation,
 };
+pub use build::BackendSettings;
 pub use controller::{
     torque_reference, ControlOutput, ControllerError, HorizonReference, NmpcController,
     Preparation, RefPoint, TickInput,
 };
 pub use ocp::{Ocp, OcpInstance, StageInstance, StageLinearization, StageSpec, OCP_SCHEMA};
-pub use riccati::RiccatiBackend;
+pub use qp::riccati_ipm::RiccatiBackend;
 pub use settings::{
     HorizonSettings, IntegratorMethod, IntegratorSettings, Limits, NmpcSettings, SettingsError,
     Softness, TorqueReference, WeightMatrix, Weights,
