@@ -36,6 +36,7 @@
 pub mod backend;
 pub mod condensed;
 pub mod controller;
+pub mod kkt_faer;
 pub mod ocp;
 pub mod prediction;
 pub mod riccati;
