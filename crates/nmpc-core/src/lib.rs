@@ -42,6 +42,7 @@
 pub mod backend;
 pub mod build;
 pub mod controller;
+pub mod kkt_faer;
 pub mod ocp;
 pub mod qp;
 pub mod settings;
