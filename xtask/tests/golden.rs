@@ -118,6 +118,19 @@ fn check_json(actual: &str, golden: &Path) {
     }
 }
 
+/// A copy of a scenario file whose solver wall-time budget cannot run out
+/// on a loaded machine (a solve that hits it ends `time_limit` instead of
+/// `converged` and changes the log): 0.5 s becomes 60 s. The budget is never
+/// reached on an idle machine (solves take about a millisecond), so the
+/// results are those of the scenario as it stands.
+fn unhurried(scenario: &str, dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("scenarios").join(scenario)).unwrap();
+    assert!(text.contains("time_limit: 0.5"), "{scenario}: budget not found");
+    let p = dir.join(scenario);
+    std::fs::write(&p, text.replace("time_limit: 0.5", "time_limit: 60.0")).unwrap();
+    p
+}
+
 fn walk_case(name: &str, scenario: &str, backend: Option<&str>) {
     let out = tmp(name);
     let mut cmd = xtask();
@@ -128,7 +141,7 @@ fn walk_case(name: &str, scenario: &str, backend: Option<&str>) {
         "--no-report",
         "--scenario",
     ])
-    .arg(root().join("scenarios").join(scenario))
+    .arg(unhurried(scenario, &out))
     .arg("--out")
     .arg(&out);
     if let Some(b) = backend {
