@@ -102,10 +102,11 @@ fn scalar_values(row: &walker_sim::LogRow) -> [f64; 12] {
     ]
 }
 
-const VECTOR_COLUMNS: [&str; 7] = [
+const VECTOR_COLUMNS: [&str; 8] = [
     "theta",
     "thetadot",
     "theta_ref",
+    "theta_ref_nominal",
     "tau",
     "tau_nmpc",
     "td_true",
@@ -133,6 +134,7 @@ pub fn log_cells(row: &walker_sim::LogRow) -> Vec<String> {
         &row.theta,
         &row.thetadot,
         &row.theta_ref,
+        &row.theta_ref_nominal,
         &row.tau,
         &row.tau_nmpc,
         &row.td_true,
@@ -260,10 +262,18 @@ pub fn print_summary(s: &Summary) {
         s.backend,
         if s.ndo { "on" } else { "off" }
     );
+    // a run that is not `completed` is shown in red (ANSI) with its cause
+    let (on, off) = if s.status == walker_sim::RunStatus::Completed {
+        ("\x1b[32m", "\x1b[0m")
+    } else {
+        ("\x1b[31m", "\x1b[0m")
+    };
+    let color = std::io::IsTerminal::is_terminal(&std::io::stdout());
+    let (on, off) = if color { (on, off) } else { ("", "") };
     println!(
-        "  status            {}{}",
+        "  status            {on}{}{}{off}",
         s.status,
-        s.fall_reason
+        s.cause
             .as_ref()
             .map(|r| format!(" ({r})"))
             .unwrap_or_default()
@@ -281,6 +291,18 @@ pub fn print_summary(s: &Summary) {
         s.rms_tracking_error_deg[3],
         s.rms_tracking_error_deg[4],
         s.max_tracking_error_deg
+    );
+    println!(
+        "  vs nominal [deg]  RMS {:.3}, max {:.3} (the schedule before any re-phasing)",
+        s.rms_tracking_error_nominal_deg_all, s.max_tracking_error_nominal_deg
+    );
+    println!(
+        "  touchdowns        |Δt| mean {:.1} ms max {:.1} ms   |Δx| mean {:.4} m max {:.4} m   re-phasing failures {}",
+        s.touchdown_timing_error_ms.mean_abs,
+        s.touchdown_timing_error_ms.max_abs,
+        s.step_length_error_m.mean_abs,
+        s.step_length_error_m.max_abs,
+        s.rephase_failures
     );
     println!(
         "  peak |tau| [N m]  {:.1} {:.1} {:.1} {:.1} {:.1}   saturated steps {}",
@@ -319,9 +341,15 @@ pub fn print_summary(s: &Summary) {
         );
     }
     println!(
-        "  contact violations {}  joint-limit violations {}  initial |Δθ̇| {:.4} rad/s  max CoP {:.3} m  real-time factor {:.2}",
-        s.contact_violations, s.joint_limit_violations, s.initial_velocity_correction, s.max_cop_offset_m, s.real_time_factor
+        "  contact violations {} ({:.1} ms in total)  joint-limit violations {}  initial |Δθ̇| {:.4} rad/s  max CoP {:.3} m  real-time factor {:.2}",
+        s.contact_violations, s.contact_violation_time_s * 1e3, s.joint_limit_violations, s.initial_velocity_correction, s.max_cop_offset_m, s.real_time_factor
     );
+    if s.bad_measurements > 0 {
+        println!(
+            "  bad measurements  {} (events.csv: bad_measurement)",
+            s.bad_measurements
+        );
+    }
 }
 
 #[cfg(test)]

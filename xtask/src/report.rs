@@ -184,14 +184,11 @@ fn summary_table(primary: &RunResult, companion: Option<&RunResult>) -> String {
             esc(s.status.as_str())
         )
     });
-    if runs.iter().any(|s| s.fall_reason.is_some()) {
-        row("why it fell", &|s| {
+    if runs.iter().any(|s| s.cause.is_some()) {
+        row("why it is not completed", &|s| {
             format!(
-                "<div class=\"wrap\">{}</div>",
-                s.fall_reason
-                    .as_deref()
-                    .map(esc)
-                    .unwrap_or_else(|| "—".into())
+                "<div class=\"wrap st-bad\">{}</div>",
+                s.cause.as_deref().map(esc).unwrap_or_else(|| "—".into())
             )
         });
     }
@@ -209,6 +206,25 @@ fn summary_table(primary: &RunResult, companion: Option<&RunResult>) -> String {
         "max tracking error [deg]",
         &|s| f3(s.max_tracking_error_deg),
     );
+    row(
+        "RMS / max error against the nominal schedule (before re-phasing) [deg]",
+        &|s| {
+            format!(
+                "{} / {}",
+                f3(s.rms_tracking_error_nominal_deg_all),
+                f3(s.max_tracking_error_nominal_deg)
+            )
+        },
+    );
+    row("touchdown timing error |Δt| mean / max [ms]", &|s| {
+        let e = s.touchdown_timing_error_ms;
+        format!("{:.1} / {:.1}", e.mean_abs, e.max_abs)
+    });
+    row("step length error |Δx| mean / max [m]", &|s| {
+        let e = s.step_length_error_m;
+        format!("{:.4} / {:.4}", e.mean_abs, e.max_abs)
+    });
+    row("re-phasing failures", &|s| s.rephase_failures.to_string());
     row("peak |τ1…τ5| [N m]", &|s| list(&s.peak_torque_nm, 1));
     row("torque limits τ1…τ5 [N m]", &|_| {
         (0..5)
@@ -237,7 +253,13 @@ fn summary_table(primary: &RunResult, companion: Option<&RunResult>) -> String {
             .map(f3)
             .unwrap_or_else(|| "— (not fed back)".into())
     });
-    row("contact violations", &|s| s.contact_violations.to_string());
+    row("contact violations (count / total time)", &|s| {
+        format!(
+            "{} / {:.1} ms",
+            s.contact_violations,
+            s.contact_violation_time_s * 1e3
+        )
+    });
     row("joint-limit violations", &|s| {
         s.joint_limit_violations.to_string()
     });
@@ -328,7 +350,7 @@ th{background:#f5f5f5;font-weight:600}
 td.n{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
 div.wrap{max-width:380px;font-size:.9em;white-space:normal;text-align:left}
 table.summary th:first-child{white-space:nowrap}
-.st-completed{color:#17701a;font-weight:600}.st-fell{color:#b00;font-weight:600}.st-incomplete{color:#a60;font-weight:600}
+.st-completed{color:#17701a;font-weight:600}.st-fell,.st-incomplete,.st-numerical_failure,.st-completed_with_violations,.st-bad{color:#b00;font-weight:600}
 .cmp{background:#eef5fb;border-left:4px solid #1f77b4;padding:6px 10px}
 .fig svg{max-width:100%;height:auto;display:block;margin:0 auto 8px}
 #anim{display:flex;gap:18px;flex-wrap:wrap;align-items:flex-start}

@@ -271,7 +271,7 @@ fn run_combo(c: &Combo, quick: bool) -> Row {
     row.ndo_rms_error_nm = s.disturbance_estimate_rms_error_nm;
     row.contact_violations = s.contact_violations;
     row.mean_iterations = s.mean_iterations;
-    row.note = s.fall_reason.clone().unwrap_or_default();
+    row.note = s.cause.clone().unwrap_or_default();
     row.wall_s = t0.elapsed().as_secs_f64();
     row
 }

@@ -4,10 +4,11 @@ use crate::reference::ReferenceAdapter;
 use biped_model::{actuator_to_generalized, generalized_to_actuator, BipedModel, Phase, Vec5};
 use ndo::{DisturbanceObserver, Measurement, NdoError, ObserverSettings};
 use nmpc_core::{
-    ControlOutput, ControllerError, NmpcController, NmpcSettings, Ocp, Preparation, TickInput,
+    ControlOutput, ControllerError, NmpcController, NmpcSettings, Ocp, Preparation, SolveStatus,
+    TickInput,
 };
 use thiserror::Error;
-use traj_gen::{GaitError, Reference};
+use traj_gen::{GaitError, MeasuredStart, Reference};
 
 /// Settings of the control law.
 #[derive(Debug, Clone, PartialEq)]
@@ -48,6 +49,32 @@ pub struct TickOutcome {
     /// Wall time of the real-time-iteration preparation made for the next
     /// tick [s] (0 when the backend or mode has none).
     pub preparation_time_s: f64,
+    /// The measured state was not finite (which component, which value):
+    /// no solve ran and the last `τ_NMPC` is held (the fallback).
+    pub bad_measurement: Option<String>,
+}
+
+/// A measurement the law could not use.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum SenseError {
+    /// A non-finite angle or rate: the observer keeps its state and its
+    /// estimate (the fallback), and the measurement is dropped.
+    #[error("bad measurement: {0}")]
+    BadMeasurement(String),
+    /// The observer failed (its own error).
+    #[error(transparent)]
+    Observer(#[from] NdoError),
+}
+
+/// The first non-finite component of a measurement, named (`θ[2] = NaN`).
+fn first_non_finite(theta: &Vec5, thetadot: &Vec5) -> Option<String> {
+    let find = |v: &Vec5, name: &str| {
+        (0..5)
+            .find(|&k| !v[k].is_finite())
+            .map(|k| format!("{name}[{k}] = {}", v[k]))
+    };
+    find(theta, "θ").or_else(|| find(thetadot, "θ̇"))
 }
 
 /// The applied actuator torque of one sensor period.
@@ -134,7 +161,35 @@ impl ControlLaw {
     /// this is the tick it was made for), then the real-time-iteration
     /// preparation of the next regular tick `t + T_c` from the plan's
     /// prediction. The new `τ_NMPC` is held until the next tick.
+    ///
+    /// A measured state with a non-finite value runs no solve: the last
+    /// `τ_NMPC` is held (clamped to the limits) and the outcome names the
+    /// bad component (`bad_measurement`; status `numerical_failure`,
+    /// `fallback`).
     pub fn tick(&mut self, input: &TickInput) -> TickOutcome {
+        let theta = Vec5::from_fn(|k, _| input.x0[k]);
+        let thetadot = Vec5::from_fn(|k, _| input.x0[5 + k]);
+        if let Some(bad) = first_non_finite(&theta, &thetadot) {
+            // the preparation was made for a state this tick cannot confirm
+            self.preparation = None;
+            let tau = self
+                .tau_nmpc
+                .zip_map(&self.tau_min, f64::max)
+                .zip_map(&self.tau_max, f64::min);
+            self.tau_nmpc = tau;
+            return TickOutcome {
+                control: ControlOutput {
+                    tau,
+                    status: SolveStatus::NumericalFailure,
+                    report: None,
+                    fallback: true,
+                    error: Some(format!("non-finite measurement {bad}: last torque held")),
+                    warm: false,
+                },
+                preparation_time_s: 0.0,
+                bad_measurement: Some(bad),
+            };
+        }
         let prep = self.preparation.take();
         let adapter = ReferenceAdapter(&self.reference);
         let control = self.controller.control(input, prep, &adapter);
@@ -153,6 +208,7 @@ impl ControlLaw {
         TickOutcome {
             control,
             preparation_time_s: self.preparation.as_ref().map_or(0.0, |p| p.time_s),
+            bad_measurement: None,
         }
     }
 
@@ -179,8 +235,14 @@ impl ControlLaw {
     /// `T̂_d` is updated.
     ///
     /// # Errors
-    /// The observer's: a non-finite measurement or torque, or a bad period.
-    pub fn sense(&mut self, meas: &Measurement, event: SensorEvent) -> Result<(), NdoError> {
+    /// [`SenseError::BadMeasurement`] for a non-finite angle or rate (the
+    /// observer keeps its state and estimate: the torque stays the fallback
+    /// `τ_NMPC − R⁻ᵀ T̂_d` of the last good sample); the observer's own
+    /// error otherwise.
+    pub fn sense(&mut self, meas: &Measurement, event: SensorEvent) -> Result<(), SenseError> {
+        if let Some(bad) = first_non_finite(&meas.theta, &meas.thetadot) {
+            return Err(SenseError::BadMeasurement(bad));
+        }
         let r = match event {
             SensorEvent::LegSwitch => self.observer.on_leg_switch(meas),
             SensorEvent::Integrated { applied, phase, dt } => self
@@ -195,24 +257,45 @@ impl ControlLaw {
                 .map(|_| ()),
         };
         self.td_hat = self.observer.estimate();
-        r
+        r.map_err(SenseError::from)
     }
 
-    /// The landing foot of `step` touched down at `t` at world x `foot_x`:
-    /// the preparation made for the regular next tick is dropped (the
-    /// touchdown triggers a tick of its own, in the new labels) and the
-    /// reference of the next step is re-phased to start now. `None` after
-    /// the last step (nothing to re-phase).
+    /// The landing foot of `step` touched down at `t` at world x `foot_x`,
+    /// `meas` the state right after the leg switch (new labels): the
+    /// preparation made for the regular next tick is dropped (the touchdown
+    /// triggers a tick of its own, in the new labels) and the reference of
+    /// the following steps is re-planned from the measured configuration
+    /// (hip and trunk position and velocity), starting now
+    /// ([`Reference::rephase_touchdown_from`]). `None` after the last step
+    /// (nothing to re-phase).
     ///
     /// # Errors
-    /// The re-phasing's (the reference then keeps its planned schedule).
-    pub fn touchdown(&mut self, t: f64, step: usize, foot_x: f64) -> Option<Result<(), GaitError>> {
+    /// The re-phasing's (the reference is then unchanged: its schedule is
+    /// stale, and a plant should end the run).
+    pub fn touchdown(
+        &mut self,
+        t: f64,
+        step: usize,
+        foot_x: f64,
+        meas: &Measurement,
+    ) -> Option<Result<(), GaitError>> {
         self.preparation = None;
-        if step + 1 < self.reference.steps().len() {
-            Some(self.reference.rephase_touchdown(step, t, foot_x))
-        } else {
-            None
+        if step + 1 >= self.reference.steps().len() {
+            return None;
         }
+        let m = self.reference.model();
+        let hip = m.points(&meas.theta).hip;
+        let hip_vel = m.hip_jacobian(&meas.theta) * meas.thetadot;
+        let start = MeasuredStart {
+            hip: biped_model::Vec2::new(foot_x + hip[0], hip[1]),
+            hip_vel,
+            trunk: meas.theta[2],
+            trunk_rate: meas.thetadot[2],
+        };
+        Some(
+            self.reference
+                .rephase_touchdown_from(step, t, foot_x, &start),
+        )
     }
 
     /// The problem the NMPC solves for `input` without a preparation (the

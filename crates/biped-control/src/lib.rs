@@ -41,7 +41,7 @@
 //!     for each sensor period of the control period:
 //!         a = law.actuation()                              // τ to apply
 //!         plant integrates dt with a.tau
-//!         on touchdown:  law.touchdown(t, step, foot_x)    // re-phase
+//!         on touchdown:  law.touchdown(t, step, foot_x, &meas) // re-phase from the measured state
 //!                        law.sense(&meas, SensorEvent::LegSwitch)
 //!                        break (a new tick at once, in the new labels)
 //!         else:          law.sense(&meas, SensorEvent::Integrated { applied: a.tau, phase, dt })
@@ -55,7 +55,7 @@
 mod law;
 mod reference;
 
-pub use law::{Actuation, ControlLaw, LawError, LawSettings, SensorEvent, TickOutcome};
+pub use law::{Actuation, ControlLaw, LawError, LawSettings, SenseError, SensorEvent, TickOutcome};
 pub use reference::{sample_labels, ReferenceAdapter};
 
 pub use ndo::Measurement;

@@ -120,4 +120,4 @@ pub use ik::{
     inverse_kinematics_rates, leg_reach, stance_leg_jacobian, swing_leg_jacobian, IkError,
     JointState, Leg, TaskState, IK_SINGULAR_KNEE,
 };
-pub use reference::{RefSample, Reference, StepSchedule, LATE_TOUCHDOWN_ACCEL};
+pub use reference::{MeasuredStart, RefSample, Reference, StepSchedule, LATE_TOUCHDOWN_ACCEL};

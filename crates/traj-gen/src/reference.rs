@@ -37,6 +37,20 @@ pub struct StepSchedule {
     pub next_foot_x: f64,
 }
 
+/// The measured configuration a re-phasing starts from
+/// ([`Reference::rephase_touchdown_from`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeasuredStart {
+    /// Hip position, world frame (m).
+    pub hip: Vec2,
+    /// Hip velocity (m/s).
+    pub hip_vel: Vec2,
+    /// Trunk angle θ₃ (rad).
+    pub trunk: f64,
+    /// Trunk rate (rad/s).
+    pub trunk_rate: f64,
+}
+
 /// The reference at one instant, in the labels of its step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RefSample {
@@ -623,6 +637,53 @@ impl Reference {
         t_actual: f64,
         landed_foot_world_x: f64,
     ) -> Result<(), GaitError> {
+        self.rephase_touchdown_with(step, t_actual, landed_foot_world_x, None)
+    }
+
+    /// As [`Reference::rephase_touchdown`], but the re-planned steps start
+    /// from the measured configuration at the touchdown instead of the old
+    /// reference's extrapolation: the hip at `measured.hip` (world) with
+    /// velocity `measured.hip_vel` and zero acceleration, the trunk at
+    /// `measured.trunk` with rate `measured.trunk_rate`. With the rear foot
+    /// at the old stance foot and the stance foot where the foot landed, the
+    /// re-planned reference then equals the measured angles at `t_actual`
+    /// (no jump for the controller to track, however late the touchdown).
+    ///
+    /// # Errors
+    /// As [`Reference::rephase_touchdown`], and [`GaitError::Rephase`] for a
+    /// non-finite measured value.
+    pub fn rephase_touchdown_from(
+        &mut self,
+        step: usize,
+        t_actual: f64,
+        landed_foot_world_x: f64,
+        measured: &MeasuredStart,
+    ) -> Result<(), GaitError> {
+        let values = [
+            measured.hip.x,
+            measured.hip.y,
+            measured.hip_vel.x,
+            measured.hip_vel.y,
+            measured.trunk,
+            measured.trunk_rate,
+        ];
+        if let Some(v) = values.iter().find(|v| !v.is_finite()) {
+            return Err(GaitError::Rephase {
+                field: "measured",
+                value: *v,
+                reason: "the measured hip and trunk must be finite".into(),
+            });
+        }
+        self.rephase_touchdown_with(step, t_actual, landed_foot_world_x, Some(measured))
+    }
+
+    fn rephase_touchdown_with(
+        &mut self,
+        step: usize,
+        t_actual: f64,
+        landed_foot_world_x: f64,
+        measured: Option<&MeasuredStart>,
+    ) -> Result<(), GaitError> {
         let n = self.plans.len();
         if step >= n {
             return Err(GaitError::NoSuchStep { step, steps: n });
@@ -648,21 +709,74 @@ impl Reference {
                 ),
             });
         }
-        let mut r = self.clone();
+        let r = self.clone();
         let plan = &r.plans[step];
+        let (hip, trunk) = match measured {
+            Some(m) => (
+                [
+                    Kin1::new(m.hip.x, m.hip_vel.x, 0.0),
+                    Kin1::new(m.hip.y, m.hip_vel.y, 0.0),
+                ],
+                Kin1::new(m.trunk, m.trunk_rate, 0.0),
+            ),
+            None => (
+                [
+                    plan.hip_x.eval_extended(t_actual),
+                    plan.hip_y.eval_extended(t_actual),
+                ],
+                plan.trunk.eval_extended(t_actual),
+            ),
+        };
         let start = Start {
             index: step + 1,
             t: t_actual,
             elapsed: 0.0,
             stance_x: landed_foot_world_x,
             rear: Vec2::new(plan.stance_x, 0.0),
-            hip: [
-                plan.hip_x.eval_extended(t_actual),
-                plan.hip_y.eval_extended(t_actual),
-            ],
-            trunk: plan.trunk.eval_extended(t_actual),
+            hip,
+            trunk,
         };
-        let replanned = plan_steps(&r.gait, &start, n);
+        // From a measured start a late touchdown may leave the hip too far
+        // ahead for the full double support (the rear knee would straighten
+        // before the lift-off): the re-planned step then lifts off earlier,
+        // its double support shortened by a quarter of it at a time (the
+        // step ends that much earlier, catching up with the schedule).
+        let fractions: &[f64] = if measured.is_some() {
+            &[0.0, 0.25, 0.5, 0.75, 1.0]
+        } else {
+            &[0.0]
+        };
+        let mut first_error = None;
+        for &f in fractions {
+            let start = Start {
+                elapsed: f * r.gait.dsp_duration(),
+                ..start
+            };
+            match self.replanned(&r, step, n, &start, t_actual, landed_foot_world_x) {
+                Ok(done) => {
+                    *self = done;
+                    return Ok(());
+                }
+                Err(e) => {
+                    first_error.get_or_insert(e);
+                }
+            }
+        }
+        Err(first_error.unwrap_or(GaitError::NoSuchStep { step, steps: n }))
+    }
+
+    /// `base` with the steps after `step` planned again from `start`, checked.
+    fn replanned(
+        &self,
+        base: &Reference,
+        step: usize,
+        n: usize,
+        start: &Start,
+        t_actual: f64,
+        landed_foot_world_x: f64,
+    ) -> Result<Reference, GaitError> {
+        let mut r = base.clone();
+        let replanned = plan_steps(&r.gait, start, n);
         r.plans.truncate(step + 1);
         r.plans.extend(replanned);
         r.schedule.truncate(step + 1);
@@ -679,8 +793,7 @@ impl Reference {
             )?;
         }
         r.hold = r.final_hold()?;
-        *self = r;
-        Ok(())
+        Ok(r)
     }
 
     /// Relabel a sample of the end of a step into the labels of the next

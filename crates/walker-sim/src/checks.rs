@@ -1,19 +1,103 @@
-//! Physical checks of the plant after each sensor period: falls, contact
+//! Physical checks of the plant after each plant step: falls, contact
 //! conditions and joint limits, returned as findings (the simulation turns
-//! them into events and counts).
+//! them into events, counts and, for a supporting foot, a fall).
 //!
 //! ```text
 //! fall:     hip height < min_hip_height, |θ₃| > max_trunk_angle, swing tip below −max_foot_penetration
-//! contact:  stance F_y ≤ 0, |F_x| > μ F_y; in DSP the rear foot |λ_x| > μ λ_y (λ_y > 0);
-//!           in SSP an unarmed swing tip below −1 mm (scuffing)
-//! CoP:      |τ₁ / F_y| of the stance foot in SSP (F_y > 1 N), the implied centre of pressure
+//! stance foot (SSP and DSP), F = M (p̈_com + g ŷ) − λ − ΣF_push:
+//!           lifted   F_y ≤ 0
+//!           slipped  |F_x| > μ F_y
+//!           tipped   centre of pressure p = −τ₁ / F_y outside [−heel, toe] (flat foot only)
+//! rear foot (DSP; a point contact: the unactuated tip of the swing shank):
+//!           slipped  |λ_x| > μ λ_y   (λ_y ≤ 0 is a lift-off, not a violation)
+//! swing foot (SSP): an unarmed swing tip below −1 mm (scuffing; counted, not a fall)
 //! joints:   q = Rθ outside [q_min − 1e-3, q_max + 1e-3]
 //! ```
 
 use crate::plant::Plant;
-use crate::scenario::FallSettings;
+use crate::scenario::{FallSettings, FootModel};
 use biped_model::{relative_angles, Phase, Vec5};
 use nmpc_core::Limits;
+
+/// Which foot a contact finding is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Foot {
+    /// The stance foot (legs 1–2).
+    Stance,
+    /// The rear foot of the double support (tip of legs 4–5).
+    Rear,
+    /// The swing foot of the single support.
+    Swing,
+}
+
+impl Foot {
+    pub fn name(self) -> &'static str {
+        match self {
+            Foot::Stance => "stance foot",
+            Foot::Rear => "rear foot",
+            Foot::Swing => "swing foot",
+        }
+    }
+}
+
+/// What is wrong with a contact.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Failure {
+    /// A supporting foot's normal force is ≤ 0 (it would lift).
+    Lifted,
+    /// A supporting foot is outside its friction cone (it would slide).
+    Slipped,
+    /// A flat foot's centre of pressure is ahead of its toe.
+    TippedToe,
+    /// A flat foot's centre of pressure is behind its heel.
+    TippedHeel,
+    /// The swing foot is below the ground while it should be in the air.
+    Scuffed,
+}
+
+impl Failure {
+    /// Words of the fall cause: "stance foot lifted", "foot tipped over the toe".
+    pub fn verb(self) -> &'static str {
+        match self {
+            Failure::Lifted => "lifted",
+            Failure::Slipped => "slipped",
+            Failure::TippedToe => "tipped over the toe",
+            Failure::TippedHeel => "tipped over the heel",
+            Failure::Scuffed => "scuffed the ground",
+        }
+    }
+}
+
+/// A violated contact condition.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct ContactFinding {
+    pub foot: Foot,
+    pub failure: Failure,
+    /// The numbers (forces, centre of pressure).
+    pub detail: String,
+}
+
+impl ContactFinding {
+    /// Index of the (foot, failure) pair among the conditions whose duration is
+    /// timed (supporting feet only).
+    pub fn timer(&self) -> Option<usize> {
+        let f = match self.failure {
+            Failure::Lifted => 0,
+            Failure::Slipped => 1,
+            Failure::TippedToe => 2,
+            Failure::TippedHeel => 3,
+            Failure::Scuffed => return None,
+        };
+        match self.foot {
+            Foot::Stance => Some(f),
+            Foot::Rear => Some(4 + f),
+            Foot::Swing => None,
+        }
+    }
+}
+
+/// Number of timed contact conditions ([`ContactFinding::timer`]).
+pub(crate) const TIMERS: usize = 8;
 
 /// What one check of the plant found.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -21,18 +105,34 @@ pub(crate) struct Findings {
     /// Why the robot has fallen, if it has.
     pub fall: Option<String>,
     /// Violated contact conditions (empty when all hold).
-    pub contact: Vec<String>,
+    pub contact: Vec<ContactFinding>,
     /// Violated joint limits (empty when all hold).
     pub joints: Vec<String>,
-    /// Implied |centre of pressure| of the stance foot [m], in SSP.
+    /// Centre of pressure of the stance foot ahead of the ankle [m] (F_y > 1 N).
     pub cop: Option<f64>,
+}
+
+/// The centre of pressure of a foot ahead of its ankle, `p = −τ₁ / F_y` [m]
+/// (spec sign convention: a negative ankle torque, which holds a forward
+/// lean, puts it ahead of the ankle); `None` unless `F_y` > 1 N.
+pub fn centre_of_pressure(ankle_torque: f64, normal_force: f64) -> Option<f64> {
+    (normal_force > 1.0).then(|| -ankle_torque / normal_force)
+}
+
+/// The contact rules of a run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct ContactRules {
+    /// Ground friction coefficient μ.
+    pub mu: f64,
+    /// The supporting feet.
+    pub foot: FootModel,
 }
 
 /// Check the plant's current state, with `tau` the applied torque.
 pub(crate) fn check(
     plant: &Plant,
     tau: &Vec5,
-    mu: f64,
+    rules: &ContactRules,
     fall: &FallSettings,
     limits: &Limits,
 ) -> Findings {
@@ -53,7 +153,7 @@ pub(crate) fn check(
     } else {
         None
     };
-    let (contact, cop) = contact_conditions(plant, tau, mu);
+    let (contact, cop) = contact_conditions(plant, tau, rules);
     Findings {
         fall,
         contact,
@@ -62,33 +162,81 @@ pub(crate) fn check(
     }
 }
 
-/// Violated contact conditions, and the implied centre of pressure in SSP.
-fn contact_conditions(plant: &Plant, tau: &Vec5, mu: f64) -> (Vec<String>, Option<f64>) {
+/// Violated contact conditions, and the stance foot's centre of pressure.
+fn contact_conditions(
+    plant: &Plant,
+    tau: &Vec5,
+    rules: &ContactRules,
+) -> (Vec<ContactFinding>, Option<f64>) {
     let s = plant.state();
     let o = plant.outputs();
+    let mu = rules.mu;
     let tip = plant.model().points(&s.theta).tip;
     let mut bad = Vec::new();
+    let mut push = |foot, failure, detail: String| {
+        bad.push(ContactFinding {
+            foot,
+            failure,
+            detail,
+        })
+    };
     let f = o.stance_force;
+    let cop = centre_of_pressure(tau[0], f[1]);
     if f[1] <= 0.0 {
-        bad.push(format!("stance normal force {:.2} N <= 0", f[1]));
-    } else if f[0].abs() > mu * f[1] {
-        bad.push(format!(
-            "stance force outside the friction cone (|Fx| = {:.2} > μ Fy = {:.2})",
-            f[0].abs(),
-            mu * f[1]
-        ));
+        push(
+            Foot::Stance,
+            Failure::Lifted,
+            format!("normal force {:.2} N <= 0", f[1]),
+        );
+    } else {
+        if f[0].abs() > mu * f[1] {
+            push(
+                Foot::Stance,
+                Failure::Slipped,
+                format!(
+                    "outside the friction cone: |Fx| = {:.2} N > μ Fy = {:.2} N",
+                    f[0].abs(),
+                    mu * f[1]
+                ),
+            );
+        }
+        if let (FootModel::Flat { heel, toe }, Some(p)) = (rules.foot, cop) {
+            if p > toe {
+                push(
+                    Foot::Stance,
+                    Failure::TippedToe,
+                    format!("centre of pressure {p:.4} m ahead of the ankle, toe at {toe:.4} m"),
+                );
+            } else if p < -heel {
+                push(
+                    Foot::Stance,
+                    Failure::TippedHeel,
+                    format!(
+                        "centre of pressure {:.4} m behind the ankle, heel at {heel:.4} m",
+                        -p
+                    ),
+                );
+            }
+        }
     }
     if s.phase == Phase::Dsp && o.lambda[1] > 0.0 && o.lambda[0].abs() > mu * o.lambda[1] {
-        bad.push(format!(
-            "rear foot outside the friction cone (|λx| = {:.2} > μ λy = {:.2})",
-            o.lambda[0].abs(),
-            mu * o.lambda[1]
-        ));
+        push(
+            Foot::Rear,
+            Failure::Slipped,
+            format!(
+                "outside the friction cone: |λx| = {:.2} N > μ λy = {:.2} N",
+                o.lambda[0].abs(),
+                mu * o.lambda[1]
+            ),
+        );
     }
     if s.phase == Phase::Ssp && !plant.armed() && tip[1] < -1e-3 {
-        bad.push(format!("swing foot scuffs the ground ({:.4} m)", tip[1]));
+        push(
+            Foot::Swing,
+            Failure::Scuffed,
+            format!("{:.4} m below the ground", tip[1]),
+        );
     }
-    let cop = (s.phase == Phase::Ssp && f[1] > 1.0).then(|| (tau[0] / f[1]).abs());
     (bad, cop)
 }
 

@@ -19,8 +19,12 @@
 //! rate; the NMPC at the control rate. The
 //! true lumped disturbance logged as `td_true` is what the nominal model does
 //! not explain: `D̄θ̈ + H̄ + Ḡ − Rᵀτ − Jᵀλ` (friction, pushes and parameter
-//! mismatch together). Physical checks (normal forces, friction cones,
-//! landing impulse, joint limits) are counted, and falls stop the run.
+//! mismatch together). Every supporting foot is a unilateral frictional
+//! contact (`plant.foot`: `Point` or `Flat(heel, toe)`): a normal force
+//! ≤ 0, a force outside the friction cone or (flat foot) a centre of
+//! pressure off the foot that lasts longer than `plant.contact.tolerance`,
+//! or a landing impulse that pulls or slides, ends the run as `fell` with
+//! the cause named (the plant does not change mode: docs/plant.md).
 //!
 //! The same scenario gives the same result bit for bit: no randomness, no
 //! threads, fixed-order arithmetic. This crate reads no files: scenarios are
@@ -34,11 +38,12 @@ mod sim;
 mod stats;
 
 pub use biped_control::{sample_labels, ReferenceAdapter};
+pub use checks::centre_of_pressure;
 pub use log::{Event, EventKind, LogRow};
 pub use plant::{Plant, PlantError, PlantEvent, PlantOutputs, PlantState};
 pub use scenario::{
-    FallSettings, FrictionKind, FrictionSettings, Mismatch, ObserverConfig, PlantSettings, Push,
-    PushPoint, Scenario, ScenarioError, SimSettings,
+    ContactSettings, FallSettings, FootModel, FrictionKind, FrictionSettings, Mismatch,
+    ObserverConfig, PlantSettings, Push, PushPoint, Scenario, ScenarioError, SimSettings,
 };
 pub use sim::{FailedTick, RunOptions, RunResult, SimError, Simulation, SLACK_EVENT_THRESHOLD};
-pub use stats::{Distribution, PhaseTiming, RunStatus, Summary};
+pub use stats::{AbsError, Distribution, PhaseTiming, RunStatus, Summary};

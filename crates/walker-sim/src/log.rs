@@ -18,8 +18,11 @@ pub enum EventKind {
     Liftoff,
     /// The next step's reference was re-phased to the actual touchdown.
     Rephase,
-    /// Re-phasing failed; the planned schedule is kept.
+    /// Re-phasing failed; the run ends (a `fell` event follows).
     RephaseFailed,
+    /// A measurement reaching the control law was not finite: the law held
+    /// its fallback torque (named in the detail).
+    BadMeasurement,
     /// A solve was not usable (the fallback torque was applied).
     SolverFailure,
     /// A solve stopped short of convergence with a usable plan.
@@ -36,6 +39,8 @@ pub enum EventKind {
     SoftLimitRestored,
     /// The robot fell; the run ends.
     Fell,
+    /// The plant's integration (or the observer) failed numerically; the run ends.
+    NumericalFailure,
 }
 
 impl EventKind {
@@ -47,6 +52,7 @@ impl EventKind {
             EventKind::Liftoff => "liftoff",
             EventKind::Rephase => "rephase",
             EventKind::RephaseFailed => "rephase_failed",
+            EventKind::BadMeasurement => "bad_measurement",
             EventKind::SolverFailure => "solver_failure",
             EventKind::SolverNotConverged => "solver_not_converged",
             EventKind::Fallback => "fallback",
@@ -55,6 +61,7 @@ impl EventKind {
             EventKind::SoftLimitRelaxed => "soft_limit_relaxed",
             EventKind::SoftLimitRestored => "soft_limit_restored",
             EventKind::Fell => "fell",
+            EventKind::NumericalFailure => "numerical_failure",
         }
     }
 }
@@ -93,9 +100,13 @@ pub struct LogRow {
     pub theta: [f64; 5],
     /// Rates [rad/s].
     pub thetadot: [f64; 5],
-    /// Reference angles [rad].
+    /// Reference angles [rad] (the reference in effect, re-phased at each touchdown).
     pub theta_ref: [f64; 5],
-    /// Applied actuator torque at the start of the tick [N m].
+    /// The nominal reference (as planned before any re-phasing) at `t`, in
+    /// the labels of this row's step [rad].
+    pub theta_ref_nominal: [f64; 5],
+    /// Applied actuator torque at the start of the tick [N m] (the summary's
+    /// peak torque is over every plant step).
     pub tau: [f64; 5],
     /// NMPC torque [N m].
     pub tau_nmpc: [f64; 5],

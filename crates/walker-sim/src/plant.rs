@@ -1,6 +1,20 @@
 //! The simulated robot: the hybrid model with its own ("true") parameters,
 //! joint friction, pushes, event-located touchdown, impact, leg switch, DSP
 //! with Baumgarte drift control, and lift-off.
+//!
+//! Integration: classical RK4 over each plant step `h`, subdivided where the
+//! smoothed Coulomb friction is stiff. Its slope at zero rate is
+//! `k = coulomb / ε + viscous` (500.6 N m s/rad for the seed's friction with
+//! ε = 0.01 rad/s), and the fastest mode of `θ̈ = −D⁻¹ Sᵀ K S θ̇` (`S = I` on
+//! absolute rates, `S = R` on relative ones) has the rate
+//! `λ ≤ k · tr(S D⁻¹ Sᵀ)` (≈ 21 000 1/s at the seed's posture), outside
+//! RK4's stability interval (`h λ ≤ 2.78`) for any `h` above ~0.13 ms. A step
+//! is *stiff* when a friction rate can come within `3ε` of zero during it
+//! (the interval from the rate at the step start to its first-order
+//! prediction `v + h v̇` at the end, widened by `3ε`); a stiff step is split
+//! into `n = ⌈h λ / 2⌉` equal RK4 substeps. Elsewhere the slope is below
+//! `coulomb · sech²(3) / ε + viscous ≈ 5.6` N m s/rad and one RK4 step of
+//! up to 5 ms is well inside the stability interval.
 
 use crate::scenario::{FrictionKind, FrictionSettings, Push, PushPoint, SimSettings};
 use biped_model::{
@@ -40,6 +54,10 @@ pub enum PlantEvent {
         kinetic_energy: (f64, f64),
         /// Residual tip height at the located time [m].
         residual_height: f64,
+        /// Impulse on the supporting (old stance) foot during the impact,
+        /// `M Δv_com − Λ` (x, y) [N s]; it must push (y ≥ 0) for that foot
+        /// to stay down.
+        stance_impulse: Vec2,
     },
     /// The rear foot left the ground.
     Liftoff {
@@ -72,20 +90,49 @@ pub struct PlantState {
 }
 
 /// Forces and disturbances at the end of a plant step.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlantOutputs {
     /// Accelerations.
     pub thetaddot: Vec5,
     /// Rear-foot force in DSP (zero in SSP) [N].
     pub lambda: Vec2,
-    /// Stance-foot ground reaction [N].
+    /// Stance-foot ground reaction `M (p̈_com + g ŷ) − λ − ΣF_push` [N].
     pub stance_force: Vec2,
+    /// Sum of the pushes acting at the end of the step (world) [N].
+    pub push_force: Vec2,
+    /// The contact phase the step was integrated in (DSP or SSP; at a
+    /// scheduled lift-off the plant switches to SSP before it integrates).
+    pub integrated_phase: Phase,
+    /// RK4 substeps the step was split into (1 where friction is not stiff).
+    pub substeps: usize,
     /// External generalized disturbance (friction + pushes) [N m].
     pub external: Vec5,
     /// Generalized actuator torque `Rᵀτ` under which these outputs were
     /// computed (relabelled by `T_switch` after a touchdown).
     pub applied: Vec5,
 }
+
+impl Default for PlantOutputs {
+    fn default() -> Self {
+        Self {
+            thetaddot: Vec5::zeros(),
+            lambda: Vec2::zeros(),
+            stance_force: Vec2::zeros(),
+            push_force: Vec2::zeros(),
+            external: Vec5::zeros(),
+            applied: Vec5::zeros(),
+            integrated_phase: Phase::Dsp,
+            substeps: 1,
+        }
+    }
+}
+
+/// Largest `h λ` of a stiff RK4 substep (RK4's real stability interval ends
+/// at −2.785).
+const STIFF_H_LAMBDA: f64 = 2.0;
+
+/// A friction rate within this many smoothing widths ε of zero makes a step stiff.
+const STIFF_MARGIN: f64 = 3.0;
 
 /// The simulated robot.
 #[derive(Debug, Clone)]
@@ -144,6 +191,59 @@ impl Plant {
         self.armed
     }
 
+    /// Sum of the pushes acting at `t` (world frame) [N].
+    pub fn push_force(&self, t: f64) -> Vec2 {
+        self.pushes
+            .iter()
+            .filter(|p| t >= p.start && t < p.start + p.duration)
+            .map(|p| Vec2::new(p.force[0], p.force[1]))
+            .sum()
+    }
+
+    /// RK4 substeps for a step of length `h` from `(θ, θ̇)` (see the module
+    /// documentation): 1 unless a friction rate may pass within `3ε` of zero.
+    fn substeps_for(
+        &mut self,
+        phase: Phase,
+        t: f64,
+        theta: &Vec5,
+        thetadot: &Vec5,
+        torque: &Vec5,
+        h: f64,
+    ) -> Result<usize, DynamicsError> {
+        let f = self.friction;
+        if f.kind == FrictionKind::None || f.coulomb == 0.0 {
+            return Ok(1);
+        }
+        let acc = self.accel(phase, t, theta, thetadot, torque)?;
+        let r = r_matrix();
+        let (v0, v1) = match f.kind {
+            FrictionKind::Relative => (r * thetadot, r * (thetadot + acc * h)),
+            _ => (*thetadot, thetadot + acc * h),
+        };
+        let w = STIFF_MARGIN * f.smoothing;
+        let stiff = (0..5).any(|i| v0[i].min(v1[i]) - w < 0.0 && v0[i].max(v1[i]) + w > 0.0);
+        if !stiff {
+            return Ok(1);
+        }
+        let dinv = self
+            .model
+            .mass_matrix(theta)
+            .try_inverse()
+            .ok_or(DynamicsError::Singular("plant mass matrix"))?;
+        let trace = match f.kind {
+            FrictionKind::Relative => (r * dinv * r.transpose()).trace(),
+            _ => dinv.trace(),
+        };
+        let lambda = (f.coulomb / f.smoothing + f.viscous) * trace;
+        let n = (h * lambda / STIFF_H_LAMBDA).ceil();
+        Ok(if n.is_finite() {
+            n.clamp(1.0, 1e4) as usize
+        } else {
+            1
+        })
+    }
+
     /// External generalized force at `t`: friction (−T_f) plus pushes.
     pub fn external_torque(&self, t: f64, theta: &Vec5, thetadot: &Vec5) -> Vec5 {
         let f = &self.friction;
@@ -200,6 +300,26 @@ impl Plant {
         }
     }
 
+    /// Integrate over `h` with RK4, split into the substeps the friction
+    /// needs; returns the state and the number of substeps.
+    fn integrate(
+        &mut self,
+        phase: Phase,
+        t: f64,
+        theta: &Vec5,
+        thetadot: &Vec5,
+        torque: &Vec5,
+        h: f64,
+    ) -> Result<(Vec5, Vec5, usize), DynamicsError> {
+        let n = self.substeps_for(phase, t, theta, thetadot, torque, h)?;
+        let hs = h / n as f64;
+        let (mut th, mut thd) = (*theta, *thetadot);
+        for i in 0..n {
+            (th, thd) = self.rk4(phase, t + i as f64 * hs, &th, &thd, torque, hs)?;
+        }
+        Ok((th, thd, n))
+    }
+
     fn rk4(
         &mut self,
         phase: Phase,
@@ -253,8 +373,8 @@ impl Plant {
             });
         }
         let s = self.state;
-        let (th1, thd1) = self
-            .rk4(s.phase, t0, &s.theta, &s.thetadot, &torque, h)
+        let (th1, thd1, substeps) = self
+            .integrate(s.phase, t0, &s.theta, &s.thetadot, &torque, h)
             .map_err(wrap)?;
         let mut touched: Option<f64> = None;
         let (mut th, mut thd) = (th1, thd1);
@@ -267,8 +387,8 @@ impl Plant {
                 let mut best = (th1, thd1, h, y1);
                 for _ in 0..60 {
                     let mid = 0.5 * (lo + hi);
-                    let (pm, vm) = self
-                        .rk4(Phase::Ssp, t0, &s.theta, &s.thetadot, &torque, mid)
+                    let (pm, vm, _) = self
+                        .integrate(Phase::Ssp, t0, &s.theta, &s.thetadot, &torque, mid)
                         .map_err(wrap)?;
                     let ym = self.model.points(&pm).tip[1];
                     if ym > 0.0 {
@@ -285,6 +405,10 @@ impl Plant {
                 let ke0 = self.model.kinetic_energy(&pc, &vc);
                 let imp = self.model.impact(&mut self.data, &pc, &vc).map_err(wrap)?;
                 let ke1 = self.model.kinetic_energy(&pc, &imp.thetadot_plus);
+                // momentum balance over the impact: M Δv_com = Λ + Λ_stance
+                let dv_com = self.model.com_velocity(&pc, &imp.thetadot_plus)
+                    - self.model.com_velocity(&pc, &vc);
+                let stance_impulse = dv_com * self.model.total_mass - imp.impulse;
                 let sw = switch_legs(
                     &self.model,
                     &pc,
@@ -299,6 +423,7 @@ impl Plant {
                     impulse: imp.impulse,
                     kinetic_energy: (ke0, ke1),
                     residual_height: yc,
+                    stance_impulse,
                 });
                 self.state.rear_foot = self.state.stance_foot;
                 // the landed foot is on the ground: its world y is 0 by definition
@@ -332,14 +457,19 @@ impl Plant {
         } else {
             Vec2::zeros()
         };
+        // Newton for the whole robot: M p̈_com = F_stance + λ + ΣF_push − M g ŷ
         let total_force = self.model.ssp_ground_reaction(&th, &thd, &acc);
+        let push_force = self.push_force(t1);
         let external = self.external_torque(t1, &th, &thd);
         self.outputs = PlantOutputs {
             thetaddot: acc,
             lambda,
-            stance_force: total_force - lambda,
+            stance_force: total_force - lambda - push_force,
+            push_force,
             external,
             applied: torque,
+            integrated_phase: s.phase,
+            substeps,
         };
         if touched.is_none() && phase == Phase::Dsp && lambda[1] <= 0.0 {
             self.state.phase = Phase::Ssp;

@@ -106,6 +106,60 @@ pub struct Push {
     pub duration: f64,
 }
 
+/// The supporting feet (stance foot, and the rear foot in double support).
+///
+/// Every supporting foot is a unilateral frictional contact: it stays down
+/// only while its normal force is > 0 and `|F_x| ≤ μ F_y` (μ =
+/// `plant.ground_friction`). A flat foot also needs its centre of pressure
+/// `p = −τ₁ / F_y` (spec sign convention: a negative ankle torque, the one a
+/// forward lean needs, moves it toward the toe) inside `[−heel, toe]`; the
+/// rear foot in double support is the unactuated tip of the swing shank, a
+/// point contact whose centre of pressure is at the ankle.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub enum FootModel {
+    /// The seed's pinned point foot with ankle torque: no limit on the centre
+    /// of pressure (it is reported). The default.
+    #[default]
+    Point,
+    /// A rigid flat foot reaching `heel` behind and `toe` ahead of the ankle [m].
+    Flat {
+        /// Length behind the ankle [m] (>= 0).
+        heel: f64,
+        /// Length ahead of the ankle [m] (>= 0; heel + toe > 0).
+        toe: f64,
+    },
+}
+
+/// When a violated contact condition of a supporting foot ends the run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactSettings {
+    /// A violation of a supporting foot's condition (normal force ≤ 0
+    /// outside a lift-off, outside the friction cone, centre of pressure off
+    /// the foot) that lasts longer than this ends the run as `fell` [s]; an
+    /// impulsive violation (at an impact) ends it at once.
+    pub tolerance: f64,
+    /// Whether such a violation ends the run (default true). When false the
+    /// violations are only counted and timed, and a run that walks every
+    /// step ends `completed_with_violations`, never `completed`: for
+    /// demonstrations of the controller beyond what the contacts allow.
+    #[serde(default = "yes")]
+    pub end_run: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl Default for ContactSettings {
+    fn default() -> Self {
+        Self {
+            tolerance: 0.002,
+            end_run: true,
+        }
+    }
+}
+
 /// The simulated robot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -116,8 +170,14 @@ pub struct PlantSettings {
     pub friction: FrictionSettings,
     /// External pushes.
     pub pushes: Vec<Push>,
-    /// Ground friction coefficient μ for the contact checks.
+    /// Ground friction coefficient μ of the supporting feet.
     pub ground_friction: f64,
+    /// The supporting feet (default `Point`).
+    #[serde(default)]
+    pub foot: FootModel,
+    /// When a contact violation ends the run (default: longer than 2 ms).
+    #[serde(default)]
+    pub contact: ContactSettings,
 }
 
 /// The disturbance observer of the run.
@@ -147,8 +207,13 @@ pub struct FallSettings {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimSettings {
-    /// Plant integration step and sensor/observer period [s].
+    /// Plant integration step [s] (the integrator subdivides it where the
+    /// smoothed Coulomb friction is stiff, see `docs/plant.md`).
     pub dt: f64,
+    /// Sensor and observer period [s], a whole multiple of `dt` dividing
+    /// `control_period` (default: `dt`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor_period: Option<f64>,
     /// Control period [s] (a whole multiple of `dt`; zero-order hold).
     pub control_period: f64,
     /// Extra time after the scheduled end of the gait before the run stops [s].
@@ -329,6 +394,11 @@ impl Scenario {
             .unwrap_or_else(|e| format!("// serialization failed: {e}"))
     }
 
+    /// The sensor and observer period [s] (`simulation.sensor_period`, or `dt`).
+    pub fn sensor_period(&self) -> f64 {
+        self.simulation.sensor_period.unwrap_or(self.simulation.dt)
+    }
+
     /// The plant's (true) parameters.
     pub fn plant_params(&self) -> ModelParams {
         let m = self.plant.mismatch;
@@ -360,6 +430,32 @@ impl Scenario {
         }
         pos(origin, "plant.friction.smoothing", f.smoothing)?;
         pos(origin, "plant.ground_friction", self.plant.ground_friction)?;
+        if let FootModel::Flat { heel, toe } = self.plant.foot {
+            for (name, v) in [("heel", heel), ("toe", toe)] {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(invalid(
+                        origin,
+                        &format!("plant.foot.{name}"),
+                        format!("must be a finite length >= 0 m, got {v}"),
+                    ));
+                }
+            }
+            if heel + toe <= 0.0 {
+                return Err(invalid(
+                    origin,
+                    "plant.foot",
+                    format!("heel + toe must be > 0 m (a foot with a length), got {heel} + {toe}"),
+                ));
+            }
+        }
+        let tol = self.plant.contact.tolerance;
+        if !(tol.is_finite() && tol >= 0.0) {
+            return Err(invalid(
+                origin,
+                "plant.contact.tolerance",
+                format!("must be a finite duration >= 0 s, got {tol}"),
+            ));
+        }
         for (i, p) in self.plant.pushes.iter().enumerate() {
             if !p.force.iter().all(|v| v.is_finite()) || !p.start.is_finite() || p.start < 0.0 {
                 return Err(invalid(
@@ -390,6 +486,31 @@ impl Scenario {
                     s.control_period, s.dt
                 ),
             ));
+        }
+        if let Some(sp) = s.sensor_period {
+            pos(origin, "simulation.sensor_period", sp)?;
+            let r = sp / s.dt;
+            let c = s.control_period / sp;
+            if (r - r.round()).abs() > 1e-9 || r.round() < 1.0 {
+                return Err(invalid(
+                    origin,
+                    "simulation.sensor_period",
+                    format!(
+                        "must be a whole multiple of simulation.dt ({sp} / {} = {r})",
+                        s.dt
+                    ),
+                ));
+            }
+            if (c - c.round()).abs() > 1e-9 || c.round() < 1.0 {
+                return Err(invalid(
+                    origin,
+                    "simulation.sensor_period",
+                    format!(
+                        "must divide simulation.control_period ({} / {sp} = {c})",
+                        s.control_period
+                    ),
+                ));
+            }
         }
         if s.dt > 0.005 {
             return Err(invalid(

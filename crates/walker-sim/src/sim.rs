@@ -2,13 +2,15 @@
 //! [`ControlLaw`] (NMPC, observer, saturation, re-phasing), with the log,
 //! events, physical checks and statistics of the run.
 
-use crate::checks::{self, Onset};
+use crate::checks::{self, ContactRules, Onset, TIMERS};
 use crate::log::{describe, worst_suffix, Event, EventKind, LogRow};
 use crate::plant::{Plant, PlantError, PlantEvent, PlantState};
 use crate::scenario::{Scenario, ScenarioError};
 use crate::stats::{RunFacts, RunStats, RunStatus, Summary};
-use biped_control::{sample_labels, ControlLaw, LawSettings, SensorEvent, TickInput, TickOutcome};
-use biped_model::{BipedModel, Phase, Vec2, Vec5};
+use biped_control::{
+    sample_labels, ControlLaw, LawSettings, SenseError, SensorEvent, TickInput, TickOutcome,
+};
+use biped_model::{switch_vector, BipedModel, Phase, Vec2, Vec5};
 use ndo::Measurement;
 use nmpc_core::prediction::join;
 use nmpc_core::{BackendSettings, NmpcController, SolveStatus};
@@ -81,7 +83,19 @@ pub struct Simulation {
     nominal: BipedModel,
     plant: Plant,
     law: ControlLaw,
-    substeps: usize,
+    /// The reference as planned, never re-phased (the nominal schedule).
+    nominal_reference: Reference,
+    /// Sensor periods per control period.
+    sensor_periods: usize,
+    /// Plant steps per sensor period.
+    plant_steps: usize,
+    /// Since when (time of the first violating plant step) each timed
+    /// contact condition has been violated.
+    violation_since: [Option<f64>; TIMERS],
+    /// The first contact violation (for the summary's cause).
+    first_violation: Option<String>,
+    /// Why the run ended in a numerical failure.
+    numerical: Option<String>,
     rows: Vec<LogRow>,
     events: Vec<Event>,
     stats: RunStats,
@@ -129,6 +143,7 @@ impl Simulation {
         let mut init = sc.initial_state;
         init.thetadot = arr5(&v0);
         let reference = Reference::new(&nominal, &sc.gait, &init).map_err(|e| setup(&e))?;
+        let nominal_reference = reference.clone();
         let tip0 = truth.points(&th0).tip;
         let state = PlantState {
             t: 0.0,
@@ -159,16 +174,25 @@ impl Simulation {
             &Measurement::new(th0, v0),
         )
         .map_err(|e| setup(&e))?;
-        let substeps = (sc.simulation.control_period / sc.simulation.dt).round() as usize;
+        let sensor_periods = (sc.simulation.control_period / sc.sensor_period()).round() as usize;
+        let plant_steps = (sc.sensor_period() / sc.simulation.dt).round() as usize;
         let mut sim = Self {
             scenario: sc,
             nominal,
             plant,
             law,
-            substeps,
+            nominal_reference,
+            sensor_periods,
+            plant_steps,
+            violation_since: [None; TIMERS],
+            first_violation: None,
+            numerical: None,
             rows: Vec::new(),
             events: Vec::new(),
-            stats: RunStats::default(),
+            stats: RunStats {
+                min_rear_impulse: f64::INFINITY,
+                ..RunStats::default()
+            },
             contact: Onset::default(),
             joints: Onset::default(),
             last_slack: 0.0,
@@ -284,6 +308,16 @@ impl Simulation {
     /// Count and log what the tick's solve did.
     fn record_tick(&mut self, st: &PlantState, tick: &TickOutcome) {
         let out = &tick.control;
+        if let Some(bad) = &tick.bad_measurement {
+            self.stats.bad_measurements += 1;
+            self.stats.fallbacks += 1;
+            let msg = format!(
+                "tick: non-finite measured state ({bad}); held the last NMPC torque {:?}",
+                arr5(&out.tau)
+            );
+            self.event(st.t, st.step, EventKind::BadMeasurement, msg);
+            return;
+        }
         if !out.status.is_usable() {
             self.stats.solver_failures += 1;
             if self.failures.len() < MAX_FAILURES_KEPT {
@@ -361,58 +395,90 @@ impl Simulation {
         self.last_slack = slack;
     }
 
-    /// The sensor periods of one control period; returns the observer's
+    /// The sensor periods of one control period, each of `plant_steps`
+    /// plant steps under the torque of its start; returns the observer's
     /// wall time over them [s].
     fn control_period(&mut self, tick: &TickOutcome) -> f64 {
         let dt = self.scenario.simulation.dt;
+        let sensor_dt = self.scenario.sensor_period();
         let mut observer_s = 0.0;
-        for sub in 0..self.substeps {
-            let s = *self.plant.state();
+        for sub in 0..self.sensor_periods {
             let act = self.law.actuation();
-            if act.saturated {
-                self.stats.saturated_steps += 1;
-            }
             if sub == 0 {
+                let s = *self.plant.state();
                 let td_true = self.lumped_disturbance();
                 self.push_row(&s, &act.tau, &td_true, tick);
             }
-            let liftoff = self
-                .reference()
-                .steps()
-                .get(s.step)
-                .map(|x| x.liftoff)
-                .unwrap_or(f64::INFINITY);
-            let events = match self.plant.step(&act.tau, dt, liftoff) {
-                Ok(e) => e,
-                Err(PlantError::Dynamics { t, source }) => {
-                    self.fall(t, s.step, format!("plant dynamics failed: {source}"));
+            let mut switched = false;
+            let mut phase = self.plant.state().phase;
+            for _ in 0..self.plant_steps {
+                let s = *self.plant.state();
+                if act.saturated {
+                    self.stats.saturated_steps += 1;
+                }
+                for k in 0..5 {
+                    self.stats.peak_torque[k] = self.stats.peak_torque[k].max(act.tau[k].abs());
+                }
+                let liftoff = self
+                    .reference()
+                    .steps()
+                    .get(s.step)
+                    .map(|x| x.liftoff)
+                    .unwrap_or(f64::INFINITY);
+                let events = match self.plant.step(&act.tau, dt, liftoff) {
+                    Ok(e) => e,
+                    Err(PlantError::Dynamics { t, source }) => {
+                        self.numerical_failure(t, s.step, format!("plant dynamics: {source}"));
+                        return observer_s;
+                    }
+                };
+                let o = *self.plant.outputs();
+                self.stats.substeps += o.substeps;
+                if o.substeps > 1 {
+                    self.stats.stiff_steps += 1;
+                }
+                phase = o.integrated_phase;
+                switched = self.plant_events(events);
+                // at a touchdown the outputs were computed with the old torque
+                // relabelled; the new torque comes with the next tick
+                if !switched {
+                    self.physical_checks(&act.tau);
+                }
+                if self.finished || switched {
                     break;
                 }
-            };
+            }
+            if self.finished {
+                break;
+            }
+            // observer at the sensor rate, with the phase the plant integrated in
             let after = *self.plant.state();
-            let switched = self.plant_events(events);
-            // observer at the sensor rate
             let t_obs = Instant::now();
             let sensed = if switched {
                 SensorEvent::LegSwitch
             } else {
                 SensorEvent::Integrated {
                     applied: act.tau,
-                    phase: s.phase,
-                    dt,
+                    phase,
+                    dt: sensor_dt,
                 }
             };
             let meas = Measurement::new(after.theta, after.thetadot);
-            if let Err(e) = self.law.sense(&meas, sensed) {
-                self.fall(after.t, after.step, format!("observer: {e}"));
+            match self.law.sense(&meas, sensed) {
+                Ok(()) => {}
+                Err(SenseError::BadMeasurement(bad)) => {
+                    self.stats.bad_measurements += 1;
+                    self.event(
+                        after.t,
+                        after.step,
+                        EventKind::BadMeasurement,
+                        format!("sensor sample dropped ({bad}): the observer holds its estimate"),
+                    );
+                }
+                Err(e) => self.numerical_failure(after.t, after.step, format!("observer: {e}")),
             }
             observer_s += t_obs.elapsed().as_secs_f64();
-            // at a touchdown the outputs were computed with the old torque
-            // relabelled; the new torque comes with the next tick
-            if !switched {
-                self.physical_checks(&act.tau);
-            }
-            if self.fell.is_some() {
+            if self.finished {
                 break;
             }
             if after.step >= self.scenario.gait.steps {
@@ -441,36 +507,50 @@ impl Simulation {
                     impulse,
                     kinetic_energy,
                     residual_height,
+                    stance_impulse,
                 } => {
                     switched = true;
-                    let planned = self
+                    let (planned, planned_x) = self
                         .reference()
                         .steps()
                         .get(step)
-                        .map(|x| x.touchdown)
-                        .unwrap_or(f64::NAN);
+                        .map_or((f64::NAN, f64::NAN), |x| (x.touchdown, x.next_foot_x));
+                    self.stats.touchdown_errors.push(t - planned);
+                    self.stats.step_length_errors.push(foot_x - planned_x);
                     self.event(t, step, EventKind::Touchdown, format!(
-                        "foot at x = {foot_x:.4} m, planned t = {planned:.4} s, actual t = {t:.6} s (Δ = {:+.1} ms), impulse ({:.3}, {:.3}) N s, KE {:.4} → {:.4} J, residual height {residual_height:.2e} m",
-                        (t - planned) * 1e3, impulse[0], impulse[1], kinetic_energy.0, kinetic_energy.1));
-                    if impulse[1] <= 0.0 {
+                        "foot at x = {foot_x:.4} m (planned {planned_x:.4} m), planned t = {planned:.4} s, actual t = {t:.6} s (Δ = {:+.1} ms), impulse ({:.3}, {:.3}) N s, rear-foot impulse ({:.3}, {:.3}) N s, KE {:.4} → {:.4} J, residual height {residual_height:.2e} m",
+                        (t - planned) * 1e3, impulse[0], impulse[1], stance_impulse[0], stance_impulse[1], kinetic_energy.0, kinetic_energy.1));
+                    self.stats.min_rear_impulse =
+                        self.stats.min_rear_impulse.min(stance_impulse[1]);
+                    if let Some(cause) = self.impulse_violation(t, &impulse) {
                         self.stats.contact_violations += 1;
-                        self.event(
-                            t,
-                            step,
-                            EventKind::ContactViolation,
-                            format!("landing impulse not upward: Λ_y = {:.4} N s", impulse[1]),
-                        );
+                        self.first_violation.get_or_insert_with(|| cause.clone());
+                        self.event(t, step, EventKind::ContactViolation, cause.clone());
+                        if self.scenario.plant.contact.end_run {
+                            self.fall(t, step, cause);
+                            continue;
+                        }
                     }
-                    match self.law.touchdown(t, step, foot_x) {
+                    let after = *self.plant.state();
+                    let meas = Measurement::new(after.theta, after.thetadot);
+                    match self.law.touchdown(t, step, foot_x, &meas) {
                         None => {}
                         Some(Err(err)) => {
-                            // keep the planned schedule: the next step's
-                            // reference continues from its planned start
+                            // a stale schedule would be tracked from here on:
+                            // end the run instead
+                            self.stats.rephase_failures += 1;
                             self.event(
                                 t,
                                 step + 1,
                                 EventKind::RephaseFailed,
-                                format!("kept the planned schedule: {err}"),
+                                format!("the reference cannot be re-planned: {err}"),
+                            );
+                            self.fall(
+                                t,
+                                step,
+                                format!(
+                                    "re-phasing failed at the touchdown at t = {t:.4} s: {err}"
+                                ),
                             );
                         }
                         Some(Ok(())) => self.event(
@@ -497,8 +577,38 @@ impl Simulation {
         switched
     }
 
+    /// A landing impulse a unilateral frictional contact cannot give (it
+    /// acts at once: no tolerance), as the cause of the fall. The impulse on
+    /// the other (old stance) foot is not checked: spec Section 9 keeps that
+    /// foot pinned through the impact; it is logged and its smallest
+    /// vertical value is in the summary (see docs/plant.md).
+    fn impulse_violation(&self, t: f64, landing: &Vec2) -> Option<String> {
+        let mu = self.scenario.plant.ground_friction;
+        if landing[1] <= 0.0 {
+            Some(format!(
+                "landing foot bounced at the touchdown at t = {t:.4} s: impulse Λ_y = {:.4} N s <= 0",
+                landing[1]
+            ))
+        } else if landing[0].abs() > mu * landing[1] {
+            Some(format!(
+                "landing foot slipped at the touchdown at t = {t:.4} s: impulse |Λ_x| = {:.4} > μ Λ_y = {:.4} N s",
+                landing[0].abs(),
+                mu * landing[1]
+            ))
+        } else {
+            None
+        }
+    }
+
     fn push_row(&mut self, s: &PlantState, tau: &Vec5, td_true: &Vec5, tick: &TickOutcome) {
         let r = sample_labels(self.reference(), s.step, s.t);
+        // the nominal schedule's reference, in this step's labels
+        let nom = self.nominal_reference.sample(s.t);
+        let nominal = if (nom.step + s.step) % 2 == 1 {
+            switch_vector(&nom.theta)
+        } else {
+            nom.theta
+        };
         let p = self.plant.model().points(&s.theta);
         let out = &tick.control;
         let report = out.report.as_ref();
@@ -510,6 +620,7 @@ impl Simulation {
             theta: arr5(&s.theta),
             thetadot: arr5(&s.thetadot),
             theta_ref: arr5(&r.theta),
+            theta_ref_nominal: arr5(&nominal),
             tau: arr5(tau),
             tau_nmpc: arr5(&self.law.tau_nmpc()),
             td_true: arr5(td_true),
@@ -539,14 +650,28 @@ impl Simulation {
         }
     }
 
-    /// Falls, contact conditions (counted at their onset), the implied centre
-    /// of pressure and joint limits after a sensor period.
+    fn numerical_failure(&mut self, t: f64, step: usize, reason: String) {
+        if self.numerical.is_none() && self.fell.is_none() {
+            self.event(t, step, EventKind::NumericalFailure, reason.clone());
+            self.numerical = Some(reason);
+            self.finished = true;
+        }
+    }
+
+    /// Falls, contact conditions (counted at their onset, timed, and ending
+    /// the run when a supporting foot's lasts longer than the tolerance), the
+    /// centre of pressure and joint limits after a plant step.
     fn physical_checks(&mut self, tau: &Vec5) {
         let s = *self.plant.state();
+        let dt = self.scenario.simulation.dt;
+        let rules = ContactRules {
+            mu: self.scenario.plant.ground_friction,
+            foot: self.scenario.plant.foot,
+        };
         let f = checks::check(
             &self.plant,
             tau,
-            self.scenario.plant.ground_friction,
+            &rules,
             &self.scenario.simulation.fall,
             &self.scenario.controller.limits,
         );
@@ -554,16 +679,47 @@ impl Simulation {
             self.fall(s.t, s.step, reason);
         }
         if let Some(cop) = f.cop {
-            self.stats.max_cop = self.stats.max_cop.max(cop);
+            self.stats.max_cop = self.stats.max_cop.max(cop.abs());
+        }
+        if !f.contact.is_empty() {
+            self.stats.contact_violation_time += dt;
+        }
+        let tolerance = self.scenario.plant.contact.tolerance;
+        let mut active = [false; TIMERS];
+        for c in &f.contact {
+            let Some(i) = c.timer() else { continue };
+            active[i] = true;
+            let since = *self.violation_since[i].get_or_insert(s.t);
+            // each violating plant step counts in full
+            let lasted = s.t - since + dt;
+            if lasted > tolerance + 1e-12 && self.scenario.plant.contact.end_run {
+                let cause = format!(
+                    "{} {} at t = {since:.4} s: {} (violated for {:.1} ms, tolerance {:.1} ms)",
+                    c.foot.name(),
+                    c.failure.verb(),
+                    c.detail,
+                    lasted * 1e3,
+                    tolerance * 1e3
+                );
+                self.fall(s.t, s.step, cause);
+            }
+        }
+        for (since, on) in self.violation_since.iter_mut().zip(active) {
+            if !on {
+                *since = None;
+            }
         }
         if self.contact.update(!f.contact.is_empty()) {
             self.stats.contact_violations += 1;
-            self.event(
-                s.t,
-                s.step,
-                EventKind::ContactViolation,
-                f.contact.join("; "),
-            );
+            let d = f
+                .contact
+                .iter()
+                .map(|c| format!("{} {}: {}", c.foot.name(), c.failure.verb(), c.detail))
+                .collect::<Vec<_>>()
+                .join("; ");
+            self.first_violation
+                .get_or_insert_with(|| format!("at t = {:.4} s: {d}", s.t));
+            self.event(s.t, s.step, EventKind::ContactViolation, d);
         }
         if self.joints.update(!f.joints.is_empty()) {
             self.stats.joint_limit_violations += 1;
@@ -584,12 +740,31 @@ impl Simulation {
     /// Close the run and compute the summary.
     pub fn finish(self) -> RunResult {
         let st = self.plant.state();
-        let status = if self.fell.is_some() {
-            RunStatus::Fell
-        } else if st.step >= self.scenario.gait.steps {
-            RunStatus::Completed
+        let planned = self.scenario.gait.steps;
+        let (status, cause) = if let Some(r) = &self.fell {
+            (RunStatus::Fell, Some(r.clone()))
+        } else if let Some(r) = &self.numerical {
+            (RunStatus::NumericalFailure, Some(r.clone()))
+        } else if st.step >= planned && self.stats.contact_violations == 0 {
+            (RunStatus::Completed, None)
+        } else if st.step >= planned {
+            let first = self.first_violation.clone().unwrap_or_default();
+            (
+                RunStatus::CompletedWithViolations,
+                Some(format!(
+                    "{} contact violations over {:.1} ms in total, the first {first}",
+                    self.stats.contact_violations,
+                    self.stats.contact_violation_time * 1e3
+                )),
+            )
         } else {
-            RunStatus::Incomplete
+            (
+                RunStatus::Incomplete,
+                Some(format!(
+                    "time ran out at t = {:.3} s after {} of {planned} steps",
+                    st.t, st.step
+                )),
+            )
         };
         let facts = RunFacts {
             scenario: self.scenario.name.clone(),
@@ -597,6 +772,7 @@ impl Simulation {
             ndo: self.law.observer_feedback(),
             status,
             fall_reason: self.fell.clone(),
+            cause,
             steps_completed: st.step,
             steps_planned: self.scenario.gait.steps,
             sim_time_s: st.t,

@@ -55,21 +55,59 @@ pub struct PhaseTiming {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[non_exhaustive]
 pub enum RunStatus {
-    /// Every planned step was walked.
+    /// Every planned step was walked with every contact condition met
+    /// throughout (no contact violation of any length).
     Completed,
-    /// The robot fell (the summary names the cause).
+    /// Every planned step was walked, but a contact condition was violated
+    /// for less than the tolerance that ends a run (or a swing foot
+    /// scuffed the ground); the summary counts them.
+    CompletedWithViolations,
+    /// The robot fell: a fall criterion, a supporting foot that lifted,
+    /// slipped or tipped, or a reference that could not be re-phased
+    /// (the summary names the cause).
     Fell,
+    /// The plant's integration (or the observer) failed numerically: not a
+    /// physical outcome.
+    NumericalFailure,
     /// Time ran out before the last step.
     Incomplete,
 }
 
 impl RunStatus {
-    /// The name used in summary.json (`completed`, `fell`, `incomplete`).
+    /// The name used in summary.json (`completed`, `completed_with_violations`,
+    /// `fell`, `numerical_failure`, `incomplete`).
     pub fn as_str(self) -> &'static str {
         match self {
             RunStatus::Completed => "completed",
+            RunStatus::CompletedWithViolations => "completed_with_violations",
             RunStatus::Fell => "fell",
+            RunStatus::NumericalFailure => "numerical_failure",
             RunStatus::Incomplete => "incomplete",
+        }
+    }
+}
+
+/// Mean and largest absolute value of a list of errors.
+#[derive(Debug, Clone, Copy, Serialize, Default, PartialEq)]
+pub struct AbsError {
+    /// Number of samples.
+    pub count: usize,
+    /// Mean |e|.
+    pub mean_abs: f64,
+    /// Largest |e|.
+    pub max_abs: f64,
+}
+
+impl AbsError {
+    /// From samples (zeros when empty).
+    pub fn of(v: &[f64]) -> Self {
+        if v.is_empty() {
+            return Self::default();
+        }
+        Self {
+            count: v.len(),
+            mean_abs: v.iter().map(|x| x.abs()).sum::<f64>() / v.len() as f64,
+            max_abs: v.iter().fold(0.0, |m: f64, x| m.max(x.abs())),
         }
     }
 }
@@ -99,6 +137,9 @@ pub struct Summary {
     pub status: RunStatus,
     /// Why it fell, if it did.
     pub fall_reason: Option<String>,
+    /// Why the run is not `completed` (the fall, the plant failure, the
+    /// first contact violation, or the steps missing); null when completed.
+    pub cause: Option<String>,
     /// Touchdowns completed.
     pub steps_completed: usize,
     /// Steps planned.
@@ -111,7 +152,14 @@ pub struct Summary {
     pub rms_tracking_error_deg_all: f64,
     /// Largest tracking error [deg].
     pub max_tracking_error_deg: f64,
-    /// Peak |τ| per actuator [N m].
+    /// RMS over all joints against the nominal schedule [deg]: the reference
+    /// as planned before any re-phasing, sampled at the same times (the
+    /// plant's angles relabelled to the nominal step's legs). Includes
+    /// the schedule mismatch the re-phased figure leaves out.
+    pub rms_tracking_error_nominal_deg_all: f64,
+    /// Largest tracking error against the nominal schedule [deg].
+    pub max_tracking_error_nominal_deg: f64,
+    /// Peak |τ| per actuator over every applied plant step [N m].
     pub peak_torque_nm: [f64; 5],
     /// Plant steps with at least one saturated actuator.
     pub torque_saturation_count: usize,
@@ -135,9 +183,21 @@ pub struct Summary {
     pub real_time_factor: f64,
     /// RMS of (T̂_d − T_d) over the SSP ticks [N m] (null without NDO feedback).
     pub disturbance_estimate_rms_error_nm: Option<f64>,
-    /// Contact-condition violations (onsets): normal force ≤ 0, outside the
-    /// friction cone, downward landing impulse, swing foot scuffing.
+    /// Contact-condition violations (onsets): a supporting foot's normal
+    /// force ≤ 0, outside its friction cone, its centre of pressure off a
+    /// flat foot, an impact impulse that pulls or slides, swing-foot scuffing.
     pub contact_violations: usize,
+    /// Total time during which a contact condition was violated [s].
+    pub contact_violation_time_s: f64,
+    /// Touchdown time minus the touchdown of the schedule in effect [ms].
+    pub touchdown_timing_error_ms: AbsError,
+    /// Landing foot x minus the planned landing x of the schedule in effect [m].
+    pub step_length_error_m: AbsError,
+    /// Touchdowns whose re-phasing of the reference failed (each ends the run).
+    pub rephase_failures: usize,
+    /// Measurements (ticks or sensor samples) the control law refused as
+    /// non-finite; it held its fallback torque.
+    pub bad_measurements: usize,
     /// Joint-limit violations of the plant (onsets).
     pub joint_limit_violations: usize,
     /// Control ticks whose plan relaxes a soft limit (slack > 1e-6 rad).
@@ -146,8 +206,17 @@ pub struct Summary {
     pub max_slack_rad: f64,
     /// Norm of the projection of the initial rates onto the DSP constraint [rad/s].
     pub initial_velocity_correction: f64,
-    /// Largest |centre of pressure| implied by the stance ankle torque [m].
+    /// Largest |centre of pressure| of the stance foot, `|τ₁ / F_y|` [m].
     pub max_cop_offset_m: f64,
+    /// Smallest vertical impulse on the old stance (then rear) foot at an
+    /// impact, `M Δv_com − Λ` [N s] (null without a touchdown). Spec
+    /// Section 9 holds that foot pinned through the impact; a negative value
+    /// means a real foot would unload there (not counted as a violation).
+    pub min_rear_impulse_at_impact_ns: Option<f64>,
+    /// Plant steps split into RK4 substeps because the friction was stiff.
+    pub stiff_plant_steps: usize,
+    /// Total RK4 substeps of the plant.
+    pub plant_substeps: usize,
     /// Mean SQP iterations per tick.
     pub mean_iterations: f64,
     /// Mean SQP iterations of the ticks that started warm (shifted previous
@@ -181,6 +250,24 @@ pub(crate) struct RunStats {
     pub max_slack: f64,
     /// Largest |centre of pressure| [m].
     pub max_cop: f64,
+    /// Total contact-violation time [s].
+    pub contact_violation_time: f64,
+    /// Peak |τ| per actuator over the applied plant steps [N m].
+    pub peak_torque: [f64; 5],
+    /// Touchdown timing errors [s].
+    pub touchdown_errors: Vec<f64>,
+    /// Step-length errors [m].
+    pub step_length_errors: Vec<f64>,
+    /// Failed re-phasings.
+    pub rephase_failures: usize,
+    /// Plant steps split into substeps.
+    pub stiff_steps: usize,
+    /// Measurements the control law refused as non-finite.
+    pub bad_measurements: usize,
+    /// Smallest vertical impulse on the old stance foot at an impact [N s].
+    pub min_rear_impulse: f64,
+    /// RK4 substeps of all plant steps.
+    pub substeps: usize,
 }
 
 /// What the summary says of the run besides the statistics.
@@ -190,6 +277,7 @@ pub(crate) struct RunFacts {
     pub ndo: bool,
     pub status: RunStatus,
     pub fall_reason: Option<String>,
+    pub cause: Option<String>,
     pub steps_completed: usize,
     pub steps_planned: usize,
     pub sim_time_s: f64,
@@ -202,7 +290,8 @@ struct Tracking {
     rms: [f64; 5],
     rms_all: f64,
     max_err: f64,
-    peak: [f64; 5],
+    rms_nominal: f64,
+    max_nominal: f64,
     estimate_rms: Option<f64>,
 }
 
@@ -211,7 +300,7 @@ impl Tracking {
         let n = rows.len().max(1) as f64;
         let mut sq = [0.0; 5];
         let mut max_err: f64 = 0.0;
-        let mut peak = [0.0f64; 5];
+        let (mut sq_nom, mut max_nom) = (0.0, 0.0f64);
         let mut est_sq = 0.0;
         let mut est_n = 0usize;
         for r in rows {
@@ -219,7 +308,9 @@ impl Tracking {
                 let e = (r.theta[k] - r.theta_ref[k]).to_degrees();
                 sq[k] += e * e;
                 max_err = max_err.max(e.abs());
-                peak[k] = peak[k].max(r.tau[k].abs());
+                let en = (r.theta[k] - r.theta_ref_nominal[k]).to_degrees();
+                sq_nom += en * en;
+                max_nom = max_nom.max(en.abs());
             }
             if r.phase == Phase::Ssp {
                 for k in 0..5 {
@@ -233,7 +324,8 @@ impl Tracking {
             rms: std::array::from_fn(|k| (sq[k] / n).sqrt()),
             rms_all: (sq.iter().sum::<f64>() / (5.0 * n)).sqrt(),
             max_err,
-            peak,
+            rms_nominal: (sq_nom / (5.0 * n)).sqrt(),
+            max_nominal: max_nom,
             estimate_rms: (est_n > 0).then(|| (est_sq / est_n as f64).sqrt()),
         }
     }
@@ -306,13 +398,16 @@ impl RunStats {
             ndo: facts.ndo,
             status: facts.status,
             fall_reason: facts.fall_reason,
+            cause: facts.cause,
             steps_completed: facts.steps_completed,
             steps_planned: facts.steps_planned,
             sim_time_s: facts.sim_time_s,
             rms_tracking_error_deg: tr.rms,
             rms_tracking_error_deg_all: tr.rms_all,
             max_tracking_error_deg: tr.max_err,
-            peak_torque_nm: tr.peak,
+            rms_tracking_error_nominal_deg_all: tr.rms_nominal,
+            max_tracking_error_nominal_deg: tr.max_nominal,
+            peak_torque_nm: self.peak_torque,
             torque_saturation_count: self.saturated_steps,
             solve_time_ms: ti.solve,
             preparation_time_ms: ti.prep,
@@ -327,11 +422,28 @@ impl RunStats {
             },
             disturbance_estimate_rms_error_nm: tr.estimate_rms.filter(|_| facts.ndo),
             contact_violations: self.contact_violations,
+            contact_violation_time_s: self.contact_violation_time,
+            touchdown_timing_error_ms: AbsError::of(
+                &self
+                    .touchdown_errors
+                    .iter()
+                    .map(|e| e * 1e3)
+                    .collect::<Vec<_>>(),
+            ),
+            step_length_error_m: AbsError::of(&self.step_length_errors),
+            rephase_failures: self.rephase_failures,
+            bad_measurements: self.bad_measurements,
             joint_limit_violations: self.joint_limit_violations,
             soft_limit_ticks: self.soft_limit_ticks,
             max_slack_rad: self.max_slack,
             initial_velocity_correction: facts.initial_velocity_correction,
             max_cop_offset_m: self.max_cop,
+            min_rear_impulse_at_impact_ns: self
+                .min_rear_impulse
+                .is_finite()
+                .then_some(self.min_rear_impulse),
+            stiff_plant_steps: self.stiff_steps,
+            plant_substeps: self.substeps,
             mean_iterations: ti.mean_iterations,
             mean_iterations_warm_cold: ti.warm_cold,
             timing_ms: ti.phases,

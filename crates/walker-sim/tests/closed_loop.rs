@@ -276,9 +276,11 @@ fn a_robot_without_torque_falls_and_the_run_stops_there() {
 fn a_huge_push_topples_the_robot() {
     // 600 N backwards at the hip for 0.1 s from t = 0.5 s (mid single
     // support of step 0): 60 N s against a 30 kg robot walking at 0.3 m/s.
-    // measured: the swing foot lands 157 ms early just ahead of the stance
-    // foot and the trunk pitches back: fell at 0.914 s, "trunk angle
-    // -0.603 rad beyond ±0.600 rad", 93 rows.
+    // measured: the push is more than the floor's friction can take: the
+    // stance foot is outside its friction cone (|Fx| 213 N > μ Fy 189 N)
+    // from 0.591 s and the run ends at 0.593 s, "stance foot slipped"
+    // (with a pinned foot it went on to land early and pitch the trunk back
+    // beyond 0.6 rad at 0.914 s).
     let mut sc = paper(2);
     sc.plant.pushes = vec![Push {
         point: PushPoint::Hip,
@@ -289,7 +291,7 @@ fn a_huge_push_topples_the_robot() {
     let r = run(&sc, &opts(true, (10, 5)));
     let fell = check_fall(&r, sc.simulation.control_period);
     assert!(
-        fell.t > 0.5 && fell.t < 1.2 && fell.detail.starts_with("trunk angle"),
+        fell.t > 0.5 && fell.t < 0.7 && fell.detail.starts_with("stance foot slipped"),
         "fell at {} s: {}",
         fell.t,
         fell.detail

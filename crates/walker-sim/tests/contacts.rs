@@ -1,0 +1,254 @@
+//! Contacts that can fail (issue 17): the centre-of-pressure sign, the ground
+//! reaction with pushes, supporting feet that lift, slip or tip ending the
+//! run with the cause named, outcomes that are `completed` only without
+//! contact violations, and refused foot and friction settings.
+
+use biped_model::{generalized_to_actuator, BipedModel, Phase, Vec2, Vec5};
+use walker_sim::{
+    centre_of_pressure, FootModel, FrictionKind, FrictionSettings, Plant, PlantState, Push,
+    PushPoint, RunOptions, RunResult, RunStatus, Scenario, ScenarioError, Simulation,
+};
+
+const PAPER: &str = include_str!("../../../scenarios/paper.ron");
+
+fn paper(steps: usize) -> Scenario {
+    let mut sc = Scenario::from_ron(PAPER, "scenarios/paper.ron").expect("paper.ron is valid");
+    sc.gait.steps = steps;
+    sc
+}
+
+fn run(sc: &Scenario, ndo: bool) -> RunResult {
+    let opts = RunOptions {
+        ndo: Some(ndo),
+        horizon: Some((10, 5)),
+        ..RunOptions::default()
+    };
+    Simulation::new(sc, &opts)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .run(|_, _| {})
+}
+
+fn no_friction() -> FrictionSettings {
+    FrictionSettings {
+        kind: FrictionKind::None,
+        coulomb: 0.0,
+        viscous: 0.0,
+        smoothing: 0.01,
+    }
+}
+
+/// A forward-leaning single-support posture (the swing leg in the air).
+fn leaning() -> Vec5 {
+    let (mut th, _) = biped_model::seed_initial_state();
+    th[0] += 0.45;
+    th[1] += 0.45;
+    th[2] = 0.1;
+    th
+}
+
+fn ssp_plant(model: &BipedModel, theta: Vec5, pushes: Vec<Push>) -> Plant {
+    let mut sim = paper(1).simulation;
+    sim.touchdown_arm_height = 1e3; // never a touchdown
+    let state = PlantState {
+        t: 0.0,
+        theta,
+        thetadot: Vec5::zeros(),
+        phase: Phase::Ssp,
+        step: 0,
+        stance_foot: Vec2::zeros(),
+        rear_foot: Vec2::zeros(),
+    };
+    Plant::new(model.clone(), state, no_friction(), pushes, &sim)
+}
+
+#[test]
+fn the_centre_of_pressure_of_a_statically_leaning_robot_is_under_its_centre_of_mass() {
+    let m = BipedModel::new(paper(1).model).unwrap();
+    let th = leaning();
+    // the static holding torque: τ = R⁻ᵀ G(θ)
+    let tau = generalized_to_actuator(&m.gravity_vector(&th));
+    let mut plant = ssp_plant(&m, th, Vec::new());
+    plant.step(&tau, 1e-5, f64::INFINITY).unwrap();
+    let f = plant.outputs().stance_force;
+    let x_com = m.com(&plant.state().theta)[0];
+    let p = centre_of_pressure(tau[0], f[1]).expect("loaded foot");
+    // measured: x_com = p = 0.12092 m (to 6e-17 m), τ1 = −35.36 N m,
+    // F = (0, 292.44) N; with the opposite sign p = −x_com
+    assert!(x_com > 0.05, "not leaning forward: x_com = {x_com}");
+    assert!(tau[0] < 0.0, "a forward lean needs a negative ankle torque");
+    assert!(
+        (f[1] - m.total_mass * 9.81).abs() < 1e-3 * f[1],
+        "F = {f:?}"
+    );
+    assert!(
+        (p - x_com).abs() < 1e-5,
+        "centre of pressure {p} m vs centre of mass x {x_com} m"
+    );
+}
+
+#[test]
+fn the_stance_ground_reaction_during_a_push_is_newton_minus_the_push() {
+    let m = BipedModel::new(paper(1).model).unwrap();
+    let th = leaning();
+    let tau = generalized_to_actuator(&m.gravity_vector(&th));
+    let push = Push {
+        point: PushPoint::Hip,
+        force: [80.0, 30.0],
+        start: 0.0,
+        duration: 1.0,
+    };
+    let mut plant = ssp_plant(&m, th, vec![push]);
+    // the centre of mass along the trajectory, differentiated twice
+    let h = 1e-4;
+    let mut com = vec![m.com(&th)];
+    let mut forces = vec![];
+    for _ in 0..40 {
+        plant.step(&tau, h, f64::INFINITY).unwrap();
+        com.push(m.com(&plant.state().theta));
+        forces.push(plant.outputs().stance_force);
+    }
+    let g = Vec2::new(0.0, 9.81);
+    let f_push = Vec2::new(80.0, 30.0);
+    let mut worst: f64 = 0.0;
+    for k in 1..com.len() - 1 {
+        let acc = (com[k + 1] - com[k] * 2.0 + com[k - 1]) / (h * h);
+        let independent = (acc + g) * m.total_mass - f_push;
+        worst = worst.max((forces[k - 1] - independent).norm());
+    }
+    // measured: 8.6e-6 N (finite differences at 0.1 ms); without −ΣF_push
+    // the difference is |F_push| = 85 N
+    assert!(worst < 1.0, "ground reaction differs by {worst} N");
+}
+
+#[test]
+fn an_upward_push_lifts_the_stance_foot_and_the_run_ends_there() {
+    // 400 N up at the hip (the robot weighs 292 N) for 50 ms in mid swing
+    let mut sc = paper(1);
+    sc.plant.pushes = vec![Push {
+        point: PushPoint::Hip,
+        force: [0.0, 400.0],
+        start: 0.5,
+        duration: 0.05,
+    }];
+    let r = run(&sc, true);
+    let s = &r.summary;
+    assert_eq!(s.status, RunStatus::Fell, "{:?}", s.cause);
+    let cause = s.fall_reason.as_deref().unwrap();
+    assert!(
+        cause.starts_with("stance foot lifted at t = 0.50"),
+        "{cause}"
+    );
+    // measured: the normal force is negative from 0.507 s; fell at 0.510 s
+    assert!(s.sim_time_s < 0.52, "ended at {} s", s.sim_time_s);
+    assert!(s.contact_violations >= 1);
+}
+
+#[test]
+fn a_slippery_floor_makes_a_supporting_foot_slip() {
+    let mut sc = paper(1);
+    sc.plant.ground_friction = 0.1;
+    let r = run(&sc, true);
+    let s = &r.summary;
+    assert_eq!(s.status, RunStatus::Fell, "{:?}", s.cause);
+    let cause = s.fall_reason.as_deref().unwrap();
+    assert!(cause.contains("foot slipped"), "{cause}");
+    assert!(cause.contains("friction cone"), "{cause}");
+}
+
+#[test]
+fn a_flat_foot_with_a_three_centimetre_toe_tips_over_the_toe() {
+    // the paper gait needs its centre of pressure 0.15 m behind the ankle
+    // right after the first lift-off (a 5 cm heel tips there, at 0.021 s):
+    // with a long heel the 3 cm toe is what fails
+    let mut sc = paper(1);
+    sc.plant.foot = FootModel::Flat {
+        heel: 0.25,
+        toe: 0.03,
+    };
+    let r = run(&sc, true);
+    let s = &r.summary;
+    assert_eq!(s.status, RunStatus::Fell, "{:?}", s.cause);
+    let cause = s.fall_reason.as_deref().unwrap();
+    assert!(
+        cause.starts_with("stance foot tipped over the toe"),
+        "{cause}"
+    );
+    // the same walk on a point foot: completed, its centre of pressure
+    // reaching far beyond 3 cm
+    let point = run(&paper(1), true);
+    assert_eq!(point.summary.status, RunStatus::Completed);
+    assert!(point.summary.max_cop_offset_m > 0.03);
+}
+
+#[test]
+fn violations_within_the_tolerance_do_not_leave_a_run_completed() {
+    // μ = 0.1 for long enough to be counted, never long enough to end the run
+    let mut sc = paper(1);
+    sc.plant.ground_friction = 0.1;
+    sc.plant.contact.tolerance = 10.0;
+    let r = run(&sc, true);
+    let s = &r.summary;
+    assert!(s.contact_violations > 0);
+    assert!(s.contact_violation_time_s > 0.0);
+    assert_eq!(s.status, RunStatus::CompletedWithViolations);
+    let cause = s.cause.as_deref().unwrap();
+    assert!(cause.contains("contact violations"), "{cause}");
+}
+
+#[test]
+fn the_paper_run_without_observer_is_completed_only_without_contact_violations() {
+    let opts = RunOptions {
+        ndo: Some(false),
+        ..RunOptions::default()
+    };
+    let r = Simulation::new(&paper(2), &opts).unwrap().run(|_, _| {});
+    let s = &r.summary;
+    assert_eq!(
+        s.status == RunStatus::Completed,
+        s.contact_violations == 0 && s.steps_completed == 2,
+        "status {} with {} contact violations, {} steps ({:?})",
+        s.status,
+        s.contact_violations,
+        s.steps_completed,
+        s.cause
+    );
+    if s.status == RunStatus::Completed {
+        assert_eq!(s.contact_violation_time_s, 0.0);
+    }
+    // the late touchdowns are re-phased, not tracked on a stale schedule
+    assert_eq!(s.rephase_failures, 0, "{:?}", s.cause);
+    assert!(
+        s.touchdown_timing_error_ms.max_abs > 100.0,
+        "{:?}",
+        s.touchdown_timing_error_ms
+    );
+    assert!(s.rms_tracking_error_nominal_deg_all > s.rms_tracking_error_deg_all);
+}
+
+fn invalid_field(text: &str) -> String {
+    match Scenario::from_ron(text, "x.ron") {
+        Err(ScenarioError::Invalid { field, .. }) => field,
+        other => panic!("expected a field error, got {other:?}"),
+    }
+}
+
+#[test]
+fn feet_without_length_and_floors_without_friction_are_refused() {
+    let flat = |heel: &str, toe: &str| {
+        PAPER.replace(
+            "foot: Point,",
+            &format!("foot: Flat(heel: {heel}, toe: {toe}),"),
+        )
+    };
+    assert!(Scenario::from_ron(&flat("0.05", "0.15"), "x.ron").is_ok());
+    assert_eq!(invalid_field(&flat("0.0", "0.0")), "plant.foot");
+    assert_eq!(invalid_field(&flat("-0.05", "0.15")), "plant.foot.heel");
+    assert_eq!(invalid_field(&flat("0.05", "-0.1")), "plant.foot.toe");
+    assert_eq!(invalid_field(&flat("0.05", "inf")), "plant.foot.toe");
+    for mu in ["0.0", "-0.5"] {
+        let t = PAPER.replace("ground_friction: 0.8,", &format!("ground_friction: {mu},"));
+        assert_eq!(invalid_field(&t), "plant.ground_friction");
+    }
+    let t = PAPER.replace("tolerance: 0.002", "tolerance: -1.0");
+    assert_eq!(invalid_field(&t), "plant.contact.tolerance");
+}
