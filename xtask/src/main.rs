@@ -5,6 +5,7 @@
 
 #![allow(missing_docs)]
 
+mod mjcf_cmd;
 mod model_cmd;
 mod ocp_cmd;
 mod output;
@@ -43,6 +44,8 @@ enum Cmd {
     Sweep(sweep_cmd::Args),
     /// Join the outputs of sweep shards.
     SweepMerge(sweep_cmd::MergeArgs),
+    /// Write the biped of a scenario as a MuJoCo model (MJCF).
+    Mjcf(mjcf_cmd::Args),
     /// Run the whole test suite (adds the NLopt backend when CMake is available).
     Test(test_cmd::Args),
 }
@@ -89,6 +92,7 @@ fn main() -> ExitCode {
         Cmd::SweepMerge(a) => sweep_cmd::merge(a),
         Cmd::Ocp(a) => ocp_cmd::run(a),
         Cmd::Solve(a) => solve_cmd::run(a),
+        Cmd::Mjcf(a) => mjcf_cmd::run(a),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,
