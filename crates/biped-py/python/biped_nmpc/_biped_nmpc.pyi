@@ -1,0 +1,128 @@
+"""Type stubs of the native module ``biped_nmpc._biped_nmpc`` (PyO3)."""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+import numpy.typing as npt
+
+_Vec = Union[npt.ArrayLike, Sequence[float]]
+_F64 = npt.NDArray[np.float64]
+
+__version__: str
+
+class BipedError(Exception):
+    """Base class of the errors raised by biped_nmpc (the message is the Rust one)."""
+
+class ScenarioError(BipedError):
+    """A scenario does not parse or is invalid; the message names the file and the field."""
+
+class DynamicsError(BipedError):
+    """The dynamics cannot be evaluated at this state (a singular matrix)."""
+
+class SimulationError(BipedError):
+    """A simulation could not be set up or stopped on an internal error."""
+
+class Model:
+    """The rigid-body model of the planar five-link biped (spec Sections 1-10).
+
+    ``Model()``: the spec's parameters; ``Model(scenario)``: the scenario's
+    nominal ones; ``Model(scenario, plant=True)``: its plant ones;
+    ``Model(params_dict)``. θ, θ̇: 5-vectors (rad, rad/s, convention B).
+    Bad arguments raise ValueError/TypeError naming the argument.
+    """
+
+    def __init__(
+        self, source: Union[None, Scenario, Dict[str, Any]] = None, *, plant: bool = False
+    ) -> None: ...
+    @property
+    def params(self) -> Dict[str, Any]: ...
+    @property
+    def total_mass(self) -> float: ...
+    @property
+    def a(self) -> _F64: ...
+    @property
+    def b(self) -> _F64: ...
+    def D(self, theta: _Vec) -> _F64:
+        """Inertia matrix D(θ), 5×5 [kg m²]."""
+    def C(self, theta: _Vec, thetadot: _Vec) -> _F64:
+        """Coriolis matrix C(θ, θ̇), 5×5, H = C θ̇."""
+    def H(self, theta: _Vec, thetadot: _Vec) -> _F64:
+        """Coriolis/centrifugal vector H(θ, θ̇), 5 [N m]."""
+    def G(self, theta: _Vec) -> _F64:
+        """Gravity vector G(θ), 5 [N m]."""
+    def J(self, theta: _Vec) -> _F64:
+        """Swing-tip Jacobian J(θ), 2×5 [m]."""
+    def Jdot_thetadot(self, theta: _Vec, thetadot: _Vec) -> _F64:
+        """J̇θ̇ of the swing tip, 2 [m/s²]."""
+    def hip_jacobian(self, theta: _Vec) -> _F64: ...
+    def points(self, theta: _Vec) -> Dict[str, _F64]:
+        """knee1, hip, top, knee2, tip in the stance-foot frame (x forward, y up) [m]."""
+    def com(self, theta: _Vec) -> _F64: ...
+    def energy(self, theta: _Vec, thetadot: _Vec) -> float: ...
+    def forward_dynamics(
+        self,
+        theta: _Vec,
+        thetadot: _Vec,
+        tau: Optional[_Vec] = None,
+        phase: str = "ssp",
+        *,
+        T: Optional[_Vec] = None,
+    ) -> Tuple[_F64, _F64]:
+        """(θ̈, λ): SSP (λ = 0) or DSP (λ = ground force on the swing tip) for τ or T."""
+    def inverse_dynamics(
+        self, theta: _Vec, thetadot: _Vec, thetaddot: _Vec, phase: str = "ssp"
+    ) -> Tuple[_F64, _F64]:
+        """SSP: (T, 0) generalized; DSP: (τ, λ), the minimum-norm actuator torque."""
+    def impact(self, theta: _Vec, thetadot_minus: _Vec) -> Tuple[_F64, _F64]:
+        """(θ̇⁺, Λ): plastic impact of the swing tip, old labels."""
+    def ssp_ground_reaction(self, theta: _Vec, thetadot: _Vec, thetaddot: _Vec) -> _F64: ...
+
+class Scenario:
+    """A validated scenario (walker-sim); RON or JSON."""
+
+    @staticmethod
+    def load(path: Union[str, os.PathLike[str]]) -> Scenario:
+        """Read a .ron or .json (scenario object or run.json) file."""
+    @staticmethod
+    def from_ron(text: str, origin: str = "<string>") -> Scenario: ...
+    @staticmethod
+    def from_json(text: str, origin: str = "<string>") -> Scenario: ...
+    @staticmethod
+    def from_dict(d: Dict[str, Any], origin: str = "<dict>") -> Scenario: ...
+    def to_dict(self) -> Dict[str, Any]: ...
+    def to_ron(self) -> str: ...
+    def to_json(self) -> str: ...
+    @property
+    def origin(self) -> str: ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def description(self) -> str: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def model(self) -> Dict[str, Any]: ...
+    @property
+    def plant_params(self) -> Dict[str, Any]: ...
+    def __getitem__(self, key: str) -> Any: ...
+    def keys(self) -> Any: ...
+
+def simulate(
+    scenario: Scenario,
+    *,
+    backend: Optional[str] = None,
+    ndo: Optional[bool] = None,
+    horizon: Optional[Tuple[int, int]] = None,
+) -> Tuple[Dict[str, Any], Dict[str, Any], Dict[str, Any], List[Dict[str, Any]]]:
+    """(log columns, event columns, summary, failures); the GIL is released while it runs."""
+
+def relative_angles(theta: _Vec) -> _F64: ...
+def actuator_to_generalized(tau: _Vec) -> _F64: ...
+def generalized_to_actuator(T: _Vec) -> _F64: ...
+def switch_vector(v: _Vec) -> _F64: ...
+def r_matrix() -> _F64: ...
+def t_switch() -> _F64: ...
+def seed_initial_state() -> Tuple[_F64, _F64]: ...
