@@ -60,7 +60,7 @@ pub struct Args {
     #[arg(long, value_enum, default_value = "floating")]
     pub root: Root,
     /// Mass of each foot box [kg] (floating root only), > 0.
-    #[arg(long, default_value_t = FOOT_MASS)]
+    #[arg(long, default_value_t = FOOT_MASS, allow_hyphen_values = true)]
     pub foot_mass: f64,
 }
 
@@ -567,9 +567,9 @@ mod tests {
         for j in ["root_x", "root_z", "root_pitch", "left_hip", "right_ankle"] {
             assert!(f.contains(&format!(r#"name="{j}""#)), "{j}");
         }
-        assert_eq!(f.matches("<motor ").count(), 6);
+        assert_eq!(f.matches("<motor name=").count(), 6);
         let r = mjcf(&sc, "paper.ron", Root::StanceFoot, FOOT_MASS).unwrap();
-        assert_eq!(r.matches("<motor ").count(), 5);
+        assert_eq!(r.matches("<motor name=").count(), 5);
         assert_eq!(r.matches("<joint name=").count(), 5);
         assert!(r.contains(r#"friction="0.8 0.005 0.0001""#));
         assert!(r.contains(r#"ctrlrange="-100.0 100.0""#));
