@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import shlex
 import subprocess
 from pathlib import Path
 from typing import List, Sequence
@@ -15,11 +14,12 @@ SCENARIOS = ROOT / "scenarios"
 
 
 def xtask_command() -> List[str]:
-    """The xtask runner: $BIPED_XTASK (set by `cargo xtask test` to its own
-    binary), else `cargo xtask` at the repository root."""
+    """The xtask runner: $BIPED_XTASK (the path of an xtask binary; `cargo
+    xtask test` sets it to its own), else `cargo xtask` at the repository
+    root."""
     exe = os.environ.get("BIPED_XTASK")
     if exe:
-        return shlex.split(exe)
+        return [exe]
     return ["cargo", "xtask"]
 
 

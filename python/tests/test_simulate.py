@@ -27,11 +27,16 @@ TIMING_SUMMARY_KEYS = {
 
 
 def short_scenario(tmp: Path, name: str = "paper.ron", steps: int = 2) -> Path:
-    """A copy of a scenario file with fewer steps (the text edited, nothing else)."""
+    """A copy of a scenario file with fewer steps and the solver's time
+    budget at 60 s instead of 0.5 s, so that a loaded machine cannot turn a
+    converged tick into time_limit in one of two runs compared (the budget
+    is never reached otherwise: the results are those of the file)."""
     text = (SCENARIOS / name).read_text()
     assert text.count("steps: 10,") == 1, "the scenario file changed shape"
+    assert text.count("time_limit: 0.5)") == 1, "the scenario file changed shape"
     out = tmp / f"short-{name}"
-    out.write_text(text.replace("steps: 10,", f"steps: {steps},"))
+    text = text.replace("steps: 10,", f"steps: {steps},").replace("time_limit: 0.5)", "time_limit: 60.0)")
+    out.write_text(text)
     return out
 
 
