@@ -120,7 +120,7 @@ fn a_touchdown_drops_the_preparation_of_the_regular_next_tick() {
     assert!(ta.preparation_time_s > 0.0, "RTI prepares the next tick");
     // the rephasing itself may fail (the step is not over): only the
     // dropped preparation matters here
-    let _ = a.touchdown(0.005, 0, 0.36);
+    let _ = a.touchdown(0.005, 0, 0.36, &m);
     let oa = a.tick(&input(&m, 0.01)).control;
     let ob = b.tick(&input(&m, 0.01)).control;
     let prep = |o: &nmpc_core::ControlOutput| o.report.as_ref().unwrap().times.preparation;
