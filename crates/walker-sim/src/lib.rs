@@ -22,7 +22,13 @@
 //! mismatch together). Physical checks (normal forces, friction cones,
 //! landing impulse, joint limits) are counted, and falls stop the run.
 //!
-//! The same scenario gives the same result bit for bit: no randomness, no
+//! Sensors and timing (`sensors` section, [`sensors`]): encoder
+//! quantization, white noise, rates by filtered finite differences and a
+//! computation delay, seeded by the scenario's `seed`; absent, the law sees
+//! the exact state at once.
+//!
+//! The same scenario gives the same result bit for bit: the only randomness
+//! is the sensor noise, drawn from a generator seeded by the scenario; no
 //! threads, fixed-order arithmetic. This crate reads no files: scenarios are
 //! parsed from text ([`Scenario::from_ron`]) and results are returned in memory.
 
@@ -30,6 +36,7 @@ mod checks;
 mod log;
 mod plant;
 mod scenario;
+pub mod sensors;
 mod sim;
 mod stats;
 
@@ -40,5 +47,6 @@ pub use scenario::{
     FallSettings, FrictionKind, FrictionSettings, Mismatch, ObserverConfig, PlantSettings, Push,
     PushPoint, Scenario, ScenarioError, SimSettings,
 };
+pub use sensors::{RateSensing, SensingSummary, SensorSettings};
 pub use sim::{FailedTick, RunOptions, RunResult, SimError, Simulation, SLACK_EVENT_THRESHOLD};
 pub use stats::{Distribution, PhaseTiming, RunStatus, Summary};

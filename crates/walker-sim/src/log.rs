@@ -95,7 +95,8 @@ pub struct LogRow {
     pub thetadot: [f64; 5],
     /// Reference angles [rad].
     pub theta_ref: [f64; 5],
-    /// Applied actuator torque at the start of the tick [N m].
+    /// Applied actuator torque at the start of the tick (after the
+    /// computation delay, if any) [N m].
     pub tau: [f64; 5],
     /// NMPC torque [N m].
     pub tau_nmpc: [f64; 5],
@@ -134,6 +135,14 @@ pub struct LogRow {
     pub warm: bool,
     /// Whether a fallback torque was applied.
     pub fallback: bool,
+    /// The angles the law saw at this tick [rad] (only with a `sensors`
+    /// section; `theta` is the true state).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub theta_meas: Option<[f64; 5]>,
+    /// The rates the law saw at this tick [rad/s] (only with a `sensors`
+    /// section).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub thetadot_meas: Option<[f64; 5]>,
 }
 
 /// A logged event.

@@ -1,6 +1,7 @@
 //! Scenario files (RON): everything a run uses, explicit, validated before
 //! anything runs. Unknown keys are rejected (`deny_unknown_fields`).
 
+use crate::sensors::SensorSettings;
 use biped_model::{relative_angles, BipedModel, ModelParams};
 use ndo::ObserverSettings;
 use nmpc_core::NmpcSettings;
@@ -171,7 +172,8 @@ pub struct Scenario {
     pub name: String,
     /// What the scenario shows.
     pub description: String,
-    /// Seed of any randomness (the closed loop is deterministic; recorded in run.json).
+    /// Seed of the sensor noise (`sensors`); the same seed gives the same
+    /// run bit for bit (recorded in run.json).
     pub seed: u64,
     /// Nominal model (the controller's and the observer's).
     pub model: ModelParams,
@@ -187,6 +189,17 @@ pub struct Scenario {
     pub observer: ObserverConfig,
     /// Time stepping.
     pub simulation: SimSettings,
+    /// Sensors and timing between the plant and the law (docs/sensors.md):
+    /// `sensors: (…)`, every part off unless set. Absent: the law sees the
+    /// exact state and its torque is applied at once (the seed's loop), and
+    /// the run logs no measured columns.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "crate::sensors::de_section",
+        serialize_with = "crate::sensors::ser_section"
+    )]
+    pub sensors: Option<SensorSettings>,
 }
 
 fn pos(origin: &str, field: &str, v: f64) -> Result<(), ScenarioError> {
@@ -397,6 +410,9 @@ impl Scenario {
                 "simulation.dt",
                 "must be at most 5 ms for the plant integrator",
             ));
+        }
+        if let Some(sensors) = &self.sensors {
+            sensors.validate(origin, s.dt)?;
         }
         if !(s.max_overrun.is_finite() && s.max_overrun >= 0.0) {
             return Err(invalid(origin, "simulation.max_overrun", "must be >= 0"));

@@ -6,6 +6,7 @@ use crate::checks::{self, Onset};
 use crate::log::{describe, worst_suffix, Event, EventKind, LogRow};
 use crate::plant::{Plant, PlantError, PlantEvent, PlantState};
 use crate::scenario::{Scenario, ScenarioError};
+use crate::sensors::Sensing;
 use crate::stats::{RunFacts, RunStats, RunStatus, Summary};
 use biped_control::{sample_labels, ControlLaw, LawSettings, SensorEvent, TickInput, TickOutcome};
 use biped_model::{BipedModel, Phase, Vec2, Vec5};
@@ -94,6 +95,9 @@ pub struct Simulation {
     init_correction: f64,
     wall: f64,
     failures: Vec<FailedTick>,
+    /// Sensors and computation delay (`None`: the law sees the true state
+    /// and its torque is applied at once).
+    sensing: Option<Sensing>,
 }
 
 fn arr5(v: &Vec5) -> [f64; 5] {
@@ -152,13 +156,14 @@ impl Simulation {
             observer_feedback: sc.observer.enabled,
             control_period: sc.simulation.control_period,
         };
-        let law = ControlLaw::new(
-            nominal.clone(),
-            &settings,
-            reference,
-            &Measurement::new(th0, v0),
-        )
-        .map_err(|e| setup(&e))?;
+        let sensing = sc
+            .sensors
+            .map(|ss| Sensing::new(ss, sc.seed, sc.simulation.dt, nominal.clone(), &th0, &v0));
+        let initial = sensing
+            .as_ref()
+            .map_or(Measurement::new(th0, v0), |x| x.sensors.last());
+        let law = ControlLaw::new(nominal.clone(), &settings, reference, &initial)
+            .map_err(|e| setup(&e))?;
         let substeps = (sc.simulation.control_period / sc.simulation.dt).round() as usize;
         let mut sim = Self {
             scenario: sc,
@@ -177,6 +182,7 @@ impl Simulation {
             init_correction,
             wall: 0.0,
             failures: Vec::new(),
+            sensing,
         };
         sim.event(0.0, 0, EventKind::InitialState, format!("initial rates projected onto the rear-foot constraint: |Δθ̇| = {init_correction:.6} rad/s"));
         Ok(sim)
@@ -222,14 +228,28 @@ impl Simulation {
         &self.events
     }
 
-    /// The inputs of a control tick at the plant's current state.
+    /// The inputs of a control tick at the plant's current state: the
+    /// measured state (the true one without a `sensors` section); time,
+    /// step and contact phase are known exactly.
     pub fn tick_input(&self) -> TickInput {
         let s = self.plant.state();
+        let m = self.measurement();
         TickInput {
             t: s.t,
             step: s.step,
             phase: s.phase,
-            x0: join(&s.theta, &s.thetadot),
+            x0: join(&m.theta, &m.thetadot),
+        }
+    }
+
+    /// What the law sees of the plant's current state.
+    pub fn measurement(&self) -> Measurement {
+        match &self.sensing {
+            Some(x) => x.sensors.last(),
+            None => {
+                let s = self.plant.state();
+                Measurement::new(s.theta, s.thetadot)
+            }
         }
     }
 
@@ -372,9 +392,14 @@ impl Simulation {
             if act.saturated {
                 self.stats.saturated_steps += 1;
             }
+            // the computation delay: the plant gets the torque commanded d steps ago
+            let applied = match &mut self.sensing {
+                Some(x) => x.delay.apply(&act.tau),
+                None => act.tau,
+            };
             if sub == 0 {
                 let td_true = self.lumped_disturbance();
-                self.push_row(&s, &act.tau, &td_true, tick);
+                self.push_row(&s, &applied, &td_true, tick);
             }
             let liftoff = self
                 .reference()
@@ -382,7 +407,7 @@ impl Simulation {
                 .get(s.step)
                 .map(|x| x.liftoff)
                 .unwrap_or(f64::INFINITY);
-            let events = match self.plant.step(&act.tau, dt, liftoff) {
+            let events = match self.plant.step(&applied, dt, liftoff) {
                 Ok(e) => e,
                 Err(PlantError::Dynamics { t, source }) => {
                     self.fall(t, s.step, format!("plant dynamics failed: {source}"));
@@ -391,18 +416,28 @@ impl Simulation {
             };
             let after = *self.plant.state();
             let switched = self.plant_events(events);
+            // the sensors sample the true state; the law sees only that
+            let meas = match &mut self.sensing {
+                Some(x) => {
+                    if switched {
+                        x.delay.leg_switch();
+                    }
+                    x.sensors
+                        .sample(after.t, &after.theta, &after.thetadot, switched)
+                }
+                None => Measurement::new(after.theta, after.thetadot),
+            };
             // observer at the sensor rate
             let t_obs = Instant::now();
             let sensed = if switched {
                 SensorEvent::LegSwitch
             } else {
                 SensorEvent::Integrated {
-                    applied: act.tau,
+                    applied,
                     phase: s.phase,
                     dt,
                 }
             };
-            let meas = Measurement::new(after.theta, after.thetadot);
             if let Err(e) = self.law.sense(&meas, sensed) {
                 self.fall(after.t, after.step, format!("observer: {e}"));
             }
@@ -410,7 +445,7 @@ impl Simulation {
             // at a touchdown the outputs were computed with the old torque
             // relabelled; the new torque comes with the next tick
             if !switched {
-                self.physical_checks(&act.tau);
+                self.physical_checks(&applied);
             }
             if self.fell.is_some() {
                 break;
@@ -528,6 +563,11 @@ impl Simulation {
             iterations: report.map(|r| r.iterations).unwrap_or(0),
             warm: out.warm,
             fallback: out.fallback,
+            theta_meas: self.sensing.as_ref().map(|x| arr5(&x.sensors.last().theta)),
+            thetadot_meas: self
+                .sensing
+                .as_ref()
+                .map(|x| arr5(&x.sensors.last().thetadot)),
         });
     }
 
@@ -603,7 +643,8 @@ impl Simulation {
             wall_time_s: self.wall,
             initial_velocity_correction: self.init_correction,
         };
-        let summary = self.stats.summary(facts, &self.rows);
+        let mut summary = self.stats.summary(facts, &self.rows);
+        summary.sensing = self.sensing.as_ref().map(Sensing::summary);
         RunResult {
             rows: self.rows,
             events: self.events,

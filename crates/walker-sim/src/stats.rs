@@ -158,6 +158,9 @@ pub struct Summary {
     pub timing_ms: PhaseTiming,
     /// Wall time of the run [s].
     pub wall_time_s: f64,
+    /// Sensor and torque figures (only with a `sensors` section).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sensing: Option<crate::sensors::SensingSummary>,
 }
 
 /// Counters kept while the run goes.
@@ -336,6 +339,7 @@ impl RunStats {
             mean_iterations_warm_cold: ti.warm_cold,
             timing_ms: ti.phases,
             wall_time_s: facts.wall_time_s,
+            sensing: None,
         }
     }
 }
