@@ -113,8 +113,13 @@ const VECTOR_COLUMNS: [&str; 7] = [
 ];
 const TRAILING_COLUMNS: [&str; 4] = ["status", "iterations", "warm", "fallback"];
 
-/// The header of log.csv (one tidy table: time first, SI units, radians).
-pub fn log_header() -> Vec<String> {
+/// Columns after every other one, only in the log of a run with a
+/// `sensors` section: what the law saw (`theta`/`thetadot` are the truth).
+const MEASURED_COLUMNS: [&str; 2] = ["theta_meas", "thetadot_meas"];
+
+/// The header of log.csv (one tidy table: time first, SI units, radians);
+/// `measured`: with the measured-state columns.
+pub fn log_header_with(measured: bool) -> Vec<String> {
     let mut h = vec!["t".to_string(), "phase".into(), "step".into()];
     for name in VECTOR_COLUMNS {
         for k in 1..=5 {
@@ -123,10 +128,23 @@ pub fn log_header() -> Vec<String> {
     }
     h.extend(SCALAR_COLUMNS.map(String::from));
     h.extend(TRAILING_COLUMNS.map(String::from));
+    if measured {
+        for name in MEASURED_COLUMNS {
+            for k in 1..=5 {
+                h.push(format!("{name}{k}"));
+            }
+        }
+    }
     h
 }
 
-/// The cells of one log.csv row, in the order of [`log_header`].
+/// Whether a log has the measured-state columns.
+fn has_measured(rows: &[walker_sim::LogRow]) -> bool {
+    rows.first().is_some_and(|r| r.theta_meas.is_some())
+}
+
+/// The cells of one log.csv row, in the order of [`log_header_with`]
+/// (the measured columns when the row has them).
 pub fn log_cells(row: &walker_sim::LogRow) -> Vec<String> {
     let mut c = vec![csv_f(row.t), label(&row.phase), row.step.to_string()];
     for a in [
@@ -145,6 +163,9 @@ pub fn log_cells(row: &walker_sim::LogRow) -> Vec<String> {
     c.push(row.iterations.to_string());
     c.push(row.warm.to_string());
     c.push(row.fallback.to_string());
+    for a in [&row.theta_meas, &row.thetadot_meas].into_iter().flatten() {
+        c.extend(a.iter().map(|v| csv_f(*v)));
+    }
     c
 }
 
@@ -169,7 +190,7 @@ pub fn is_dsp(row: &walker_sim::LogRow) -> bool {
 /// Write the rows of log.csv to `w`.
 pub fn write_log_to<W: Write>(w: W, rows: &[walker_sim::LogRow]) -> csv::Result<()> {
     let mut c = csv_writer(w);
-    c.write_record(log_header())?;
+    c.write_record(log_header_with(has_measured(rows)))?;
     for row in rows {
         c.write_record(log_cells(row))?;
     }
@@ -322,6 +343,12 @@ pub fn print_summary(s: &Summary) {
         "  contact violations {}  joint-limit violations {}  initial |Δθ̇| {:.4} rad/s  max CoP {:.3} m  real-time factor {:.2}",
         s.contact_violations, s.joint_limit_violations, s.initial_velocity_correction, s.max_cop_offset_m, s.real_time_factor
     );
+    if let Some(x) = &s.sensing {
+        println!(
+            "  sensing           angle error RMS {:.2e} rad, rate error RMS {:.3} rad/s (max {:.3}), delay {} steps, torque chatter RMS Δτ {:.3} N m",
+            x.angle_error_rms_rad, x.rate_error_rms_rad_s, x.rate_error_max_rad_s, x.delay_steps, x.torque_chatter_rms_nm_all
+        );
+    }
 }
 
 #[cfg(test)]
@@ -339,7 +366,7 @@ mod tests {
         row.observer_ms = 0.01;
         row.max_slack = 0.25;
         row.tip = [0.2, 0.1 + 0.2];
-        let h = log_header();
+        let h = log_header_with(false);
         let c = log_cells(&row);
         assert_eq!(h.len(), c.len());
         let at = |name: &str| c[h.iter().position(|x| x == name).unwrap()].clone();
@@ -382,6 +409,35 @@ mod tests {
         let records: Vec<csv::StringRecord> = r.records().map(Result::unwrap).collect();
         assert_eq!(records.len(), 1);
         assert_eq!(records[0].iter().collect::<Vec<_>>(), c);
+    }
+
+    #[test]
+    fn measured_columns_come_last_and_only_with_a_sensors_section() {
+        let plain = crate::report::tests::one_step_runs().0.rows[0].clone();
+        assert!(plain.theta_meas.is_none());
+        let mut buf = Vec::new();
+        write_log_to(&mut buf, std::slice::from_ref(&plain)).unwrap();
+        let header = String::from_utf8(buf).unwrap();
+        assert!(!header.contains("_meas"), "{header}");
+        let mut row = plain.clone();
+        row.theta_meas = Some([0.125, 0.25, 0.5, 1.0, 2.0]);
+        row.thetadot_meas = Some([-0.125, -0.25, -0.5, -1.0, -2.0]);
+        let h = log_header_with(true);
+        let c = log_cells(&row);
+        assert_eq!(h.len(), c.len());
+        // the columns of a log without sensors, unchanged and in order, first
+        assert_eq!(h[..h.len() - 10], log_header_with(false)[..]);
+        assert_eq!(c[..c.len() - 10], log_cells(&plain)[..]);
+        let at = |name: &str| c[h.iter().position(|x| x == name).unwrap()].clone();
+        assert_eq!(at("theta_meas1"), "0.125");
+        assert_eq!(at("theta_meas5"), "2.0");
+        assert_eq!(at("thetadot_meas1"), "-0.125");
+        assert_eq!(at("thetadot_meas5"), "-2.0");
+        let mut buf = Vec::new();
+        write_log_to(&mut buf, std::slice::from_ref(&row)).unwrap();
+        let mut r = csv::Reader::from_reader(buf.as_slice());
+        let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+        assert_eq!(header, h);
     }
 
     #[test]
