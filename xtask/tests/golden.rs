@@ -125,7 +125,10 @@ fn check_json(actual: &str, golden: &Path) {
 /// results are those of the scenario as it stands.
 fn unhurried(scenario: &str, dir: &Path) -> PathBuf {
     let text = std::fs::read_to_string(root().join("scenarios").join(scenario)).unwrap();
-    assert!(text.contains("time_limit: 0.5"), "{scenario}: budget not found");
+    assert!(
+        text.contains("time_limit: 0.5"),
+        "{scenario}: budget not found"
+    );
     let p = dir.join(scenario);
     std::fs::write(&p, text.replace("time_limit: 0.5", "time_limit: 60.0")).unwrap();
     p

@@ -26,7 +26,13 @@
 //! or a landing impulse that pulls or slides, ends the run as `fell` with
 //! the cause named (the plant does not change mode: docs/plant.md).
 //!
-//! The same scenario gives the same result bit for bit: no randomness, no
+//! Sensors and timing (`sensors` section, [`sensors`]): encoder
+//! quantization, white noise, rates by filtered finite differences and a
+//! computation delay, seeded by the scenario's `seed`; absent, the law sees
+//! the exact state at once.
+//!
+//! The same scenario gives the same result bit for bit: the only randomness
+//! is the sensor noise, drawn from a generator seeded by the scenario; no
 //! threads, fixed-order arithmetic. This crate reads no files: scenarios are
 //! parsed from text ([`Scenario::from_ron`]) and results are returned in memory.
 
@@ -34,6 +40,7 @@ mod checks;
 mod log;
 mod plant;
 mod scenario;
+pub mod sensors;
 mod sim;
 mod stats;
 
@@ -45,5 +52,6 @@ pub use scenario::{
     ContactSettings, FallSettings, FootModel, FrictionKind, FrictionSettings, Mismatch,
     ObserverConfig, PlantSettings, Push, PushPoint, Scenario, ScenarioError, SimSettings,
 };
+pub use sensors::{RateSensing, SensingSummary, SensorSettings};
 pub use sim::{FailedTick, RunOptions, RunResult, SimError, Simulation, SLACK_EVENT_THRESHOLD};
 pub use stats::{AbsError, Distribution, PhaseTiming, RunStatus, Summary};

@@ -105,8 +105,9 @@ pub struct LogRow {
     /// The nominal reference (as planned before any re-phasing) at `t`, in
     /// the labels of this row's step [rad].
     pub theta_ref_nominal: [f64; 5],
-    /// Applied actuator torque at the start of the tick [N m] (the summary's
-    /// peak torque is over every plant step).
+    /// Applied actuator torque at the start of the tick (after the
+    /// computation delay, if any) [N m] (the summary's peak torque is over
+    /// every plant step).
     pub tau: [f64; 5],
     /// NMPC torque [N m].
     pub tau_nmpc: [f64; 5],
@@ -145,6 +146,14 @@ pub struct LogRow {
     pub warm: bool,
     /// Whether a fallback torque was applied.
     pub fallback: bool,
+    /// The angles the law saw at this tick [rad] (only with a `sensors`
+    /// section; `theta` is the true state).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub theta_meas: Option<[f64; 5]>,
+    /// The rates the law saw at this tick [rad/s] (only with a `sensors`
+    /// section).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub thetadot_meas: Option<[f64; 5]>,
 }
 
 /// A logged event.
