@@ -12,25 +12,35 @@
 //! warm-started instead (the caller shifts it between ticks).
 //!
 //! Exact shortcut (`qp_equality_shortcut`, as the `riccati` backend): the
-//! equality-constrained QP (dynamics rows only) is solved first by a second
-//! clarabel instance; with no cone constraints clarabel's initial point (one
-//! refined KKT solve) already meets its tolerances, so this costs about one
-//! factorization. If that step satisfies every inequality row it is the
-//! solution of the full QP (convexity; the inequality multipliers are zero)
-//! and the full QP is skipped; otherwise the full QP is solved. On the
-//! walking problem the limits are usually inactive.
+//! equality-constrained QP (dynamics rows only) is solved first, by the
+//! solver `qp_equality_solver` names:
+//!
+//! - `Clarabel`: a second clarabel instance with a zero cone only; its
+//!   initial point (one refined KKT solve) already meets its tolerances, so
+//!   this costs about one factorization;
+//! - `Faer`: the KKT system `[P Aₑᵀ; Aₑ 0] [Δz; y] = [−q; bₑ]` as one sparse
+//!   symmetric `LDLᵀ` solve with faer ([`FaerKkt`]: symbolic factorization
+//!   once per problem shape, numeric factorization every QP, refined to
+//!   round-off on the unregularized system). Its multipliers have clarabel's
+//!   sign (`P Δz + q + Aₑᵀ y = 0`).
+//!
+//! If that step satisfies every inequality row it is the solution of the
+//! full QP (convexity; the inequality multipliers are zero) and the full QP
+//! is skipped; otherwise, and on any failure of the equality solve, the full
+//! QP is solved. On the walking problem the limits are usually inactive.
 //!
 //! With soft groups the equality QP also pins `ξ = 0` by equality rows; a
 //! step that meets every inequality then has the multipliers `l1` on
 //! `ξ ≥ 0` (stationarity in ξ).
 
 use super::clarabel::{clarabel_outcome, run_clarabel};
+use super::faer_kkt::{CscPattern, FaerKkt, KktError};
 use super::layout::R_ENTRIES;
 use super::{QpData, QpLayout, QpOutcome, QpStep, QpSubsolver};
 use crate::ocp::prediction::split;
 use crate::ocp::{Ocp, StageLinearization};
 use crate::sqp::core::SqpCore;
-use crate::sqp::settings::SqpSettings;
+use crate::sqp::settings::{QpEqualitySolver, SqpSettings};
 use crate::{Vec10, Vec5};
 use biped_model::{relative_angles, Mat5};
 use clarabel::algebra::CscMatrix;
@@ -55,13 +65,25 @@ struct MsQp {
     solver: Option<DefaultSolver<f64>>,
     /// (W1, W2) that `p` was filled with.
     weights: (Mat5, Mat5),
-    /// The dynamics rows of `a` only (the equality-constrained QP).
+    /// The dynamics rows of `a` only, then the pins `ξ = 0` (the
+    /// equality-constrained QP); its pattern is built at the first QP.
     a_eq: CscMatrix<f64>,
-    /// The dynamics rows of `b`.
+    /// Where each entry of `a_eq` comes from: its index in `a.nzval`, or
+    /// `PIN` for the unit entries of the pins.
+    a_eq_src: Vec<usize>,
+    /// The dynamics rows of `b`, then zeros for the pins.
     b_eq: Vec<f64>,
     /// clarabel solver of the equality-constrained QP.
     eq_solver: Option<DefaultSolver<f64>>,
+    /// faer's KKT solver of the equality-constrained QP (built at its first use).
+    eq_faer: Option<FaerKkt>,
+    /// Its solution: step and multipliers.
+    eq_x: Vec<f64>,
+    eq_z: Vec<f64>,
 }
+
+/// `MsQp::a_eq_src` of a pin entry.
+const PIN: usize = usize::MAX;
 
 impl MsQp {
     fn new(ocp: &Ocp, reg: f64) -> Self {
@@ -82,8 +104,12 @@ impl MsQp {
             solver: None,
             weights: (ocp.w1, ocp.w2),
             a_eq: CscMatrix::new(me + ns * np, n, vec![0; n + 1], vec![], vec![]),
+            a_eq_src: Vec::new(),
             b_eq: vec![0.0; me + ns * np],
             eq_solver: None,
+            eq_faer: None,
+            eq_x: vec![0.0; n],
+            eq_z: vec![0.0; me + ns * np],
         };
         qp.fill_p(ocp, reg);
         qp
@@ -245,32 +271,44 @@ impl MsQp {
         Ok((solver.solution.status, solver.solution.iterations))
     }
 
-    /// Solve the equality-constrained QP (dynamics rows of `a` only, after
-    /// `fill_a`/`fill_vectors`, and the slacks of soft groups pinned to
-    /// `ξ = 0` by extra equality rows); returns clarabel's iteration count.
-    fn solve_eq(&mut self, s: &SqpSettings) -> Result<u32, String> {
+    /// Fill the equality-constrained QP's `a_eq` and `b_eq` from `a` and `b`
+    /// (after `fill_a`/`fill_vectors`): the dynamics rows, and the slacks of
+    /// soft groups pinned to `ξ = 0` by extra equality rows. The pattern is
+    /// built once (the pattern of `a` is fixed); later the values are copied.
+    fn fill_eq(&mut self) {
         let me = self.layout.dyn_rows();
         let off_s = self.layout.xi_col();
         let (a, ae) = (&self.a, &mut self.a_eq);
-        ae.colptr.clear();
-        ae.rowval.clear();
-        ae.nzval.clear();
-        ae.colptr.push(0);
-        for c in 0..a.n {
-            for k in a.colptr[c]..a.colptr[c + 1] {
-                if a.rowval[k] < me {
-                    ae.rowval.push(a.rowval[k]);
-                    ae.nzval.push(a.nzval[k]);
+        if self.a_eq_src.is_empty() {
+            ae.colptr.clear();
+            ae.rowval.clear();
+            ae.colptr.push(0);
+            for c in 0..a.n {
+                for k in a.colptr[c]..a.colptr[c + 1] {
+                    if a.rowval[k] < me {
+                        ae.rowval.push(a.rowval[k]);
+                        self.a_eq_src.push(k);
+                    }
                 }
+                if c >= off_s {
+                    ae.rowval.push(me + c - off_s);
+                    self.a_eq_src.push(PIN);
+                }
+                ae.colptr.push(ae.rowval.len());
             }
-            if c >= off_s {
-                ae.rowval.push(me + c - off_s);
-                ae.nzval.push(1.0);
-            }
-            ae.colptr.push(ae.rowval.len());
+            ae.nzval.resize(ae.rowval.len(), 0.0);
+        }
+        debug_assert_eq!(ae.nzval.len(), self.a_eq_src.len());
+        for (v, &k) in ae.nzval.iter_mut().zip(&self.a_eq_src) {
+            *v = if k == PIN { 1.0 } else { a.nzval[k] };
         }
         self.b_eq[..me].copy_from_slice(&self.b[..me]);
         self.b_eq[me..].fill(0.0);
+    }
+
+    /// Solve the equality-constrained QP (after `fill_eq`) with clarabel;
+    /// returns clarabel's iteration count.
+    fn solve_eq_clarabel(&mut self, s: &SqpSettings) -> Result<u32, String> {
         let solver = run_clarabel(
             &mut self.eq_solver,
             (&self.p, &self.q, &self.a_eq, &self.b_eq),
@@ -278,6 +316,69 @@ impl MsQp {
             s,
         )?;
         Ok(solver.solution.iterations)
+    }
+
+    /// Solve the equality-constrained QP (after `fill_eq`) as one KKT system
+    /// with faer, into `eq_x`, `eq_z`: the symbolic analysis at the first
+    /// call, then one numeric factorization and one refined solve.
+    fn solve_eq_faer(&mut self) -> Result<(), KktError> {
+        let kkt = match &mut self.eq_faer {
+            Some(k) => k,
+            None => self.eq_faer.insert(FaerKkt::new(
+                CscPattern::new(self.p.m, self.p.n, &self.p.colptr, &self.p.rowval),
+                CscPattern::new(
+                    self.a_eq.m,
+                    self.a_eq.n,
+                    &self.a_eq.colptr,
+                    &self.a_eq.rowval,
+                ),
+            )?),
+        };
+        kkt.factor(&self.p.nzval, &self.a_eq.nzval)?;
+        kkt.solve(&self.q, &self.b_eq, &mut self.eq_x, &mut self.eq_z)?;
+        Ok(())
+    }
+
+    /// The shortcut: solve the equality-constrained QP with the solver of
+    /// `s.qp_equality_solver` and, if its step meets every inequality row,
+    /// write it (and the multipliers) to `step`. Returns whether it did and
+    /// the interior-point iterations spent (0 for faer).
+    fn try_equality_step(
+        &mut self,
+        ocp: &Ocp,
+        s: &SqpSettings,
+        rows: &mut Vec<f64>,
+        step: &mut QpStep,
+    ) -> (bool, usize) {
+        self.fill_eq();
+        match s.qp_equality_solver {
+            QpEqualitySolver::Clarabel => match self.solve_eq_clarabel(s) {
+                Ok(it) => {
+                    let sol = &self.eq_solver.as_ref().expect("solver").solution;
+                    // only a fully solved QP (not clarabel's AlmostSolved)
+                    let ok = sol.status == SolverStatus::Solved
+                        && clarabel_outcome(sol).is_ok()
+                        && self.inequalities_hold(&sol.x, rows);
+                    if ok {
+                        self.write_equality_step(ocp, &sol.x, &sol.z, step);
+                    }
+                    (ok, it as usize)
+                }
+                Err(_) => {
+                    self.eq_solver = None;
+                    (false, 0)
+                }
+            },
+            QpEqualitySolver::Faer => {
+                // an error (numerically singular K, non-finite data) leaves
+                // the full QP to decide; the symbolic analysis stays valid
+                let ok = self.solve_eq_faer().is_ok() && self.inequalities_hold(&self.eq_x, rows);
+                if ok {
+                    self.write_equality_step(ocp, &self.eq_x, &self.eq_z, step);
+                }
+                (ok, 0)
+            }
+        }
     }
 
     /// Whether `dz` satisfies every inequality row of the full QP, with the
@@ -398,20 +499,10 @@ impl QpSubsolver for ClarabelQp {
         qp.fill_a(ocp, d.lin);
         self.iters = 0;
         if s.qp_equality_shortcut {
-            match qp.solve_eq(s) {
-                Ok(it) => {
-                    self.iters = it as usize;
-                    let sol = &qp.eq_solver.as_ref().expect("solver").solution;
-                    // only a fully solved QP (not clarabel's AlmostSolved)
-                    if sol.status == SolverStatus::Solved
-                        && clarabel_outcome(sol).is_ok()
-                        && qp.inequalities_hold(&sol.x, &mut self.rows)
-                    {
-                        qp.write_equality_step(ocp, &sol.x, &sol.z, step);
-                        return QpOutcome::Solved;
-                    }
-                }
-                Err(_) => qp.eq_solver = None,
+            let (done, it) = qp.try_equality_step(ocp, s, &mut self.rows, step);
+            self.iters = it;
+            if done {
+                return QpOutcome::Solved;
             }
         }
         let it = match qp.solve(s) {
@@ -438,6 +529,7 @@ impl QpSubsolver for ClarabelQp {
         if let Some(q) = &mut self.qp {
             q.solver = None;
             q.eq_solver = None;
+            q.eq_faer = None;
         }
     }
 }
