@@ -50,15 +50,6 @@
 //! the backend's own `PhaseTimes::qp`, summed over the replayed ticks
 //! (clarabel is private to nmpc-core, so this is how it is isolated).
 //!
-//! Equality-QP solver of the `sqp` shortcut (`SqpSettings::qp_equality_solver`,
-//! issue #13 item 5), 20x10: `nmpc_eq_qp/<sqp_converged|sqp_rti>/<clarabel|faer>`
-//! replay the ticks as above with only that setting changed, and
-//! `nmpc_eq_qp/qp_solve_rti/<solver>` is the QP part of the `sqp_rti` ticks
-//! (`PhaseTimes::qp`, as `nmpc/qp_solve`). Before timing, the setup replays
-//! both solvers in lockstep, tick by tick (so that load from other processes
-//! hits both alike), and prints the per-tick medians, the median per-tick
-//! ratio faer / clarabel, and the largest torque difference between them.
-//!
 //! Before timing, the setup replays the sequence once per backend and prints
 //! per-tick statistics to stderr: status counts, the per-tick solve-time
 //! distribution, and the relative cost difference to `sqp_converged` (costs
@@ -68,8 +59,8 @@ use biped_model::{BipedModel, Phase};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode};
 use nmpc_core::prediction::{join, PredictionWorkspace};
 use nmpc_core::{
-    BackendSettings, Iterate, NmpcController, NmpcSettings, Ocp, Preparation, QpEqualitySolver,
-    SqpMode, SqpSettings, StageLinearization, TickInput, Vec10,
+    BackendSettings, Iterate, NmpcController, NmpcSettings, Ocp, Preparation, SqpMode, SqpSettings,
+    StageLinearization, TickInput, Vec10,
 };
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -424,109 +415,6 @@ fn bench_layers(c: &mut Criterion) {
     group.finish();
 }
 
-/// The `sqp` settings of the scenario in converged and RTI mode, each with
-/// both equality-QP solvers: `(mode, solver name, settings)`.
-fn eq_qp_variants(rec: &Recording) -> Vec<(&'static str, &'static str, BackendSettings)> {
-    let conv = match &rec.settings.solver {
-        BackendSettings::Sqp(s) => s.clone(),
-        _ => SqpSettings::default(),
-    };
-    let rti = SqpSettings {
-        mode: SqpMode::RealTimeIteration,
-        rti_steps: 1,
-        ..conv.clone()
-    };
-    let mut v = Vec::new();
-    for (mode, base) in [("sqp_converged", conv), ("sqp_rti", rti)] {
-        for (name, solver) in [
-            ("clarabel", QpEqualitySolver::Clarabel),
-            ("faer", QpEqualitySolver::Faer),
-        ] {
-            let s = SqpSettings {
-                qp_equality_solver: solver,
-                ..base.clone()
-            };
-            v.push((mode, name, BackendSettings::Sqp(s)));
-        }
-    }
-    v
-}
-
-/// Untimed: both equality-QP solvers replayed in lockstep, three sequences;
-/// per-tick medians of the `control` time, the median per-tick ratio, the
-/// largest torque difference, and whether statuses and SQP iterations agree.
-fn report_eq_qp(rec: &Recording, (np, nc): (usize, usize)) {
-    let v = eq_qp_variants(rec);
-    for pair in v.chunks(2) {
-        let mode = pair[0].0;
-        let mut a = Replay::new(rec, (np, nc), &pair[0].2, false);
-        let mut b = Replay::new(rec, (np, nc), &pair[1].2, false);
-        let (mut ta, mut tb, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
-        let (mut dtau, mut same) = (0.0f64, 0usize);
-        for _ in 0..3 * TICKS {
-            let (oa, da) = a.tick();
-            let (ob, db) = b.tick();
-            let (da, db) = (da.as_secs_f64() * 1e6, db.as_secs_f64() * 1e6);
-            ta.push(da);
-            tb.push(db);
-            ratio.push(db / da);
-            dtau = dtau.max((oa.tau - ob.tau).amax());
-            let it = |o: &nmpc_core::ControlOutput| o.report.as_ref().map(|r| r.iterations);
-            same += usize::from(oa.status == ob.status && it(&oa) == it(&ob));
-        }
-        eprintln!(
-            "nmpc_eq_qp {np}x{nc} {mode}: per-tick control [µs] p50 clarabel {:.1}, faer {:.1}; per-tick faer/clarabel p50 {:.3}; max |Δτ| {dtau:.1e} N m; same status and SQP iterations on {same} of {} ticks",
-            percentile(&ta, 0.5),
-            percentile(&tb, 0.5),
-            percentile(&ratio, 0.5),
-            ta.len()
-        );
-    }
-}
-
-/// The `sqp` shortcut's equality-QP solver, clarabel against faer (20x10).
-fn bench_eq_qp(c: &mut Criterion) {
-    let (np, nc) = (20, 10);
-    let rec = record();
-    report_eq_qp(&rec, (np, nc));
-    let mut group = c.benchmark_group("nmpc_eq_qp");
-    group.sampling_mode(SamplingMode::Flat);
-    group.sample_size(20);
-    let horizon = format!("{np}x{nc}");
-    for (mode, solver, b) in eq_qp_variants(&rec) {
-        let mut replay = Replay::new(&rec, (np, nc), &b, false);
-        let id = BenchmarkId::new(format!("{mode}/{solver}"), &horizon);
-        group.bench_function(id, |bch| {
-            bch.iter_custom(|iters| {
-                let mut total = Duration::ZERO;
-                for _ in 0..iters {
-                    let (out, dt) = replay.tick();
-                    total += dt;
-                    black_box(out);
-                }
-                total
-            })
-        });
-        if mode == "sqp_rti" {
-            // the QP part only, by the backend's own timer
-            let mut replay = Replay::new(&rec, (np, nc), &b, false);
-            let id = BenchmarkId::new(format!("qp_solve_rti/{solver}"), &horizon);
-            group.bench_function(id, |bch| {
-                bch.iter_custom(|iters| {
-                    let mut total = Duration::ZERO;
-                    for _ in 0..iters {
-                        let (out, _) = replay.tick();
-                        let qp = out.report.map(|r| r.times.qp).unwrap_or(0.0);
-                        total += Duration::from_secs_f64(qp);
-                    }
-                    total
-                })
-            });
-        }
-    }
-    group.finish();
-}
-
 /// The OCPs of a replay of the recording (converged sqp).
 fn replayed_ocps(rec: &Recording, horizon: (usize, usize)) -> Vec<Ocp> {
     let (_, b, _) = variants(rec).swap_remove(0);
@@ -539,5 +427,5 @@ fn replayed_ocps(rec: &Recording, horizon: (usize, usize)) -> Vec<Ocp> {
         .collect()
 }
 
-criterion_group!(benches, bench_ticks, bench_layers, bench_eq_qp);
+criterion_group!(benches, bench_ticks, bench_layers);
 criterion_main!(benches);

@@ -36,9 +36,8 @@
 //! the controller ([`controller`]).
 //!
 //! Architecture invariant: only the clarabel subsolvers (`qp/clarabel*.rs`)
-//! import clarabel, only [`qp::faer_kkt`] imports faer and only [`slsqp`]
-//! imports nlopt; the Riccati subsolver uses nalgebra only; nothing here
-//! reads files.
+//! import clarabel and only [`slsqp`] imports nlopt; the Riccati subsolver
+//! uses nalgebra only; nothing here reads files.
 
 pub mod backend;
 pub mod build;
@@ -68,7 +67,7 @@ pub use settings::{
     Softness, TorqueReference, WeightMatrix, Weights,
 };
 pub use slsqp::SlsqpSettings;
-pub use sqp::{QpEqualitySolver, QpForm, SqpBackend, SqpMode, SqpSettings};
+pub use sqp::{QpForm, SqpBackend, SqpMode, SqpSettings};
 
 pub use biped_model::{Mat5, Vec5};
 

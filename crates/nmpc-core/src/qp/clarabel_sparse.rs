@@ -12,35 +12,27 @@
 //! warm-started instead (the caller shifts it between ticks).
 //!
 //! Exact shortcut (`qp_equality_shortcut`, as the `riccati` backend): the
-//! equality-constrained QP (dynamics rows only) is solved first, by the
-//! solver `qp_equality_solver` names:
-//!
-//! - `Clarabel`: a second clarabel instance with a zero cone only; its
-//!   initial point (one refined KKT solve) already meets its tolerances, so
-//!   this costs about one factorization;
-//! - `Faer`: the KKT system `[P Aₑᵀ; Aₑ 0] [Δz; y] = [−q; bₑ]` as one sparse
-//!   symmetric `LDLᵀ` solve with faer ([`FaerKkt`]: symbolic factorization
-//!   once per problem shape, numeric factorization every QP, refined to
-//!   round-off on the unregularized system). Its multipliers have clarabel's
-//!   sign (`P Δz + q + Aₑᵀ y = 0`).
-//!
-//! If that step satisfies every inequality row it is the solution of the
-//! full QP (convexity; the inequality multipliers are zero) and the full QP
-//! is skipped; otherwise, and on any failure of the equality solve, the full
-//! QP is solved. On the walking problem the limits are usually inactive.
+//! equality-constrained QP (dynamics rows only) is solved first by a second
+//! clarabel instance; with no cone constraints clarabel's initial point (one
+//! refined KKT solve) already meets its tolerances, so this costs about one
+//! factorization. If that step satisfies every inequality row it is the
+//! solution of the full QP (convexity; the inequality multipliers are zero)
+//! and the full QP is skipped; otherwise the full QP is solved. On the
+//! walking problem the limits are usually inactive. (Solving it instead as
+//! one sparse KKT system with faer's `LDLᵀ` was measured and was not faster:
+//! docs/benchmarks.md, issue #13 item 5.)
 //!
 //! With soft groups the equality QP also pins `ξ = 0` by equality rows; a
 //! step that meets every inequality then has the multipliers `l1` on
 //! `ξ ≥ 0` (stationarity in ξ).
 
 use super::clarabel::{clarabel_outcome, run_clarabel};
-use super::faer_kkt::{CscPattern, FaerKkt, KktError};
 use super::layout::R_ENTRIES;
 use super::{QpData, QpLayout, QpOutcome, QpStep, QpSubsolver};
 use crate::ocp::prediction::split;
 use crate::ocp::{Ocp, StageLinearization};
 use crate::sqp::core::SqpCore;
-use crate::sqp::settings::{QpEqualitySolver, SqpSettings};
+use crate::sqp::settings::SqpSettings;
 use crate::{Vec10, Vec5};
 use biped_model::{relative_angles, Mat5};
 use clarabel::algebra::CscMatrix;
@@ -75,11 +67,6 @@ struct MsQp {
     b_eq: Vec<f64>,
     /// clarabel solver of the equality-constrained QP.
     eq_solver: Option<DefaultSolver<f64>>,
-    /// faer's KKT solver of the equality-constrained QP (built at its first use).
-    eq_faer: Option<FaerKkt>,
-    /// Its solution: step and multipliers.
-    eq_x: Vec<f64>,
-    eq_z: Vec<f64>,
 }
 
 /// `MsQp::a_eq_src` of a pin entry.
@@ -107,9 +94,6 @@ impl MsQp {
             a_eq_src: Vec::new(),
             b_eq: vec![0.0; me + ns * np],
             eq_solver: None,
-            eq_faer: None,
-            eq_x: vec![0.0; n],
-            eq_z: vec![0.0; me + ns * np],
         };
         qp.fill_p(ocp, reg);
         qp
@@ -308,7 +292,7 @@ impl MsQp {
 
     /// Solve the equality-constrained QP (after `fill_eq`) with clarabel;
     /// returns clarabel's iteration count.
-    fn solve_eq_clarabel(&mut self, s: &SqpSettings) -> Result<u32, String> {
+    fn solve_eq(&mut self, s: &SqpSettings) -> Result<u32, String> {
         let solver = run_clarabel(
             &mut self.eq_solver,
             (&self.p, &self.q, &self.a_eq, &self.b_eq),
@@ -318,31 +302,9 @@ impl MsQp {
         Ok(solver.solution.iterations)
     }
 
-    /// Solve the equality-constrained QP (after `fill_eq`) as one KKT system
-    /// with faer, into `eq_x`, `eq_z`: the symbolic analysis at the first
-    /// call, then one numeric factorization and one refined solve.
-    fn solve_eq_faer(&mut self) -> Result<(), KktError> {
-        let kkt = match &mut self.eq_faer {
-            Some(k) => k,
-            None => self.eq_faer.insert(FaerKkt::new(
-                CscPattern::new(self.p.m, self.p.n, &self.p.colptr, &self.p.rowval),
-                CscPattern::new(
-                    self.a_eq.m,
-                    self.a_eq.n,
-                    &self.a_eq.colptr,
-                    &self.a_eq.rowval,
-                ),
-            )?),
-        };
-        kkt.factor(&self.p.nzval, &self.a_eq.nzval)?;
-        kkt.solve(&self.q, &self.b_eq, &mut self.eq_x, &mut self.eq_z)?;
-        Ok(())
-    }
-
-    /// The shortcut: solve the equality-constrained QP with the solver of
-    /// `s.qp_equality_solver` and, if its step meets every inequality row,
-    /// write it (and the multipliers) to `step`. Returns whether it did and
-    /// the interior-point iterations spent (0 for faer).
+    /// The shortcut: solve the equality-constrained QP and, if its step
+    /// meets every inequality row, write it (and the multipliers) to `step`.
+    /// Returns whether it did and clarabel's iterations.
     fn try_equality_step(
         &mut self,
         ocp: &Ocp,
@@ -351,32 +313,21 @@ impl MsQp {
         step: &mut QpStep,
     ) -> (bool, usize) {
         self.fill_eq();
-        match s.qp_equality_solver {
-            QpEqualitySolver::Clarabel => match self.solve_eq_clarabel(s) {
-                Ok(it) => {
-                    let sol = &self.eq_solver.as_ref().expect("solver").solution;
-                    // only a fully solved QP (not clarabel's AlmostSolved)
-                    let ok = sol.status == SolverStatus::Solved
-                        && clarabel_outcome(sol).is_ok()
-                        && self.inequalities_hold(&sol.x, rows);
-                    if ok {
-                        self.write_equality_step(ocp, &sol.x, &sol.z, step);
-                    }
-                    (ok, it as usize)
-                }
-                Err(_) => {
-                    self.eq_solver = None;
-                    (false, 0)
-                }
-            },
-            QpEqualitySolver::Faer => {
-                // an error (numerically singular K, non-finite data) leaves
-                // the full QP to decide; the symbolic analysis stays valid
-                let ok = self.solve_eq_faer().is_ok() && self.inequalities_hold(&self.eq_x, rows);
+        match self.solve_eq(s) {
+            Ok(it) => {
+                let sol = &self.eq_solver.as_ref().expect("solver").solution;
+                // only a fully solved QP (not clarabel's AlmostSolved)
+                let ok = sol.status == SolverStatus::Solved
+                    && clarabel_outcome(sol).is_ok()
+                    && self.inequalities_hold(&sol.x, rows);
                 if ok {
-                    self.write_equality_step(ocp, &self.eq_x, &self.eq_z, step);
+                    self.write_equality_step(ocp, &sol.x, &sol.z, step);
                 }
-                (ok, 0)
+                (ok, it as usize)
+            }
+            Err(_) => {
+                self.eq_solver = None;
+                (false, 0)
             }
         }
     }
@@ -529,7 +480,6 @@ impl QpSubsolver for ClarabelQp {
         if let Some(q) = &mut self.qp {
             q.solver = None;
             q.eq_solver = None;
-            q.eq_faer = None;
         }
     }
 }

@@ -15,21 +15,18 @@
 //! [`QpLayout`]. The implementations:
 //!
 //! - [`clarabel_sparse`]: the sparse multiple-shooting QP, solved by clarabel
-//!   (the `sqp` backend), whose equality-QP shortcut can use [`faer_kkt`]
-//!   (the equality-constrained QP as one sparse `LDLᵀ` KKT solve with faer);
+//!   (the `sqp` backend);
 //! - [`clarabel_condensed`]: the dense condensed QP in the torques, solved by
 //!   clarabel (`qp_form: Condensed`, for comparison);
 //! - [`riccati_ipm`]: an interior point whose Newton steps are Riccati
 //!   recursions, on nalgebra only (the `riccati` backend).
 //!
-//! Architecture invariant: only the `clarabel*` files import clarabel and
-//! only `faer_kkt` imports faer (and not clarabel); `riccati_ipm` imports
-//! none of them.
+//! Architecture invariant: only the `clarabel*` files import clarabel;
+//! `riccati_ipm` imports neither clarabel nor them.
 
 pub mod clarabel;
 pub mod clarabel_condensed;
 pub mod clarabel_sparse;
-pub mod faer_kkt;
 pub mod layout;
 pub mod riccati_ipm;
 

@@ -37,4 +37,4 @@ pub mod settings;
 pub use self::core::SqpCore;
 pub use crate::qp::clarabel_sparse::{ClarabelQp, SqpBackend};
 pub use crate::qp::{QpData, QpOutcome, QpStep, QpSubsolver};
-pub use settings::{QpEqualitySolver, QpForm, SqpMode, SqpSettings};
+pub use settings::{QpForm, SqpMode, SqpSettings};

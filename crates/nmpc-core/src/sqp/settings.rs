@@ -56,28 +56,9 @@ pub struct SqpSettings {
     /// skipped, else the full QP is solved. Default `true`. Ignored by
     /// `riccati` (which always does this) and by the condensed form.
     pub qp_equality_shortcut: bool,
-    /// Solver of the shortcut's equality-constrained QP (sparse form only).
-    /// Default `Clarabel` (see [`QpEqualitySolver`] and docs/benchmarks.md).
-    pub qp_equality_solver: QpEqualitySolver,
     /// Form of the QP given to clarabel. Default `Sparse` (multiple shooting);
     /// `Condensed` eliminates the states (dense, for comparison). Ignored by `riccati`.
     pub qp_form: QpForm,
-}
-
-/// Who solves the equality-constrained QP of `qp_equality_shortcut` (the
-/// dynamics rows only, a linear KKT system). Both give the same step to
-/// round-off; the choice is speed. A step that breaks an inequality, or any
-/// failure, falls through to the full clarabel QP either way.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub enum QpEqualitySolver {
-    /// A second clarabel instance (zero cone): with iterative refinement its
-    /// initial point, one refined KKT solve, already meets the tolerances.
-    #[default]
-    Clarabel,
-    /// One sparse symmetric KKT solve with faer's `LDLᵀ`
-    /// ([`crate::qp::faer_kkt`]): symbolic factorization once, numeric each
-    /// QP, iterative refinement to round-off on the unregularized system.
-    Faer,
 }
 
 /// The form of the `sqp` backend's QP.
@@ -106,7 +87,6 @@ impl Default for SqpSettings {
             qp_tol: 1e-9,
             qp_iterative_refinement: true,
             qp_equality_shortcut: true,
-            qp_equality_solver: QpEqualitySolver::default(),
             qp_form: QpForm::Sparse,
         }
     }
