@@ -42,7 +42,6 @@
 pub mod backend;
 pub mod build;
 pub mod controller;
-pub mod kkt_faer;
 pub mod ocp;
 pub mod qp;
 pub mod settings;

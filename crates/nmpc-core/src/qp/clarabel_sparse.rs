@@ -18,7 +18,9 @@
 //! factorization. If that step satisfies every inequality row it is the
 //! solution of the full QP (convexity; the inequality multipliers are zero)
 //! and the full QP is skipped; otherwise the full QP is solved. On the
-//! walking problem the limits are usually inactive.
+//! walking problem the limits are usually inactive. (Solving it instead as
+//! one sparse KKT system with faer's `LDLᵀ` was measured and was not faster:
+//! docs/benchmarks.md, issue #13 item 5.)
 //!
 //! With soft groups the equality QP also pins `ξ = 0` by equality rows; a
 //! step that meets every inequality then has the multipliers `l1` on
@@ -55,13 +57,20 @@ struct MsQp {
     solver: Option<DefaultSolver<f64>>,
     /// (W1, W2) that `p` was filled with.
     weights: (Mat5, Mat5),
-    /// The dynamics rows of `a` only (the equality-constrained QP).
+    /// The dynamics rows of `a` only, then the pins `ξ = 0` (the
+    /// equality-constrained QP); its pattern is built at the first QP.
     a_eq: CscMatrix<f64>,
-    /// The dynamics rows of `b`.
+    /// Where each entry of `a_eq` comes from: its index in `a.nzval`, or
+    /// `PIN` for the unit entries of the pins.
+    a_eq_src: Vec<usize>,
+    /// The dynamics rows of `b`, then zeros for the pins.
     b_eq: Vec<f64>,
     /// clarabel solver of the equality-constrained QP.
     eq_solver: Option<DefaultSolver<f64>>,
 }
+
+/// `MsQp::a_eq_src` of a pin entry.
+const PIN: usize = usize::MAX;
 
 impl MsQp {
     fn new(ocp: &Ocp, reg: f64) -> Self {
@@ -82,6 +91,7 @@ impl MsQp {
             solver: None,
             weights: (ocp.w1, ocp.w2),
             a_eq: CscMatrix::new(me + ns * np, n, vec![0; n + 1], vec![], vec![]),
+            a_eq_src: Vec::new(),
             b_eq: vec![0.0; me + ns * np],
             eq_solver: None,
         };
@@ -245,32 +255,44 @@ impl MsQp {
         Ok((solver.solution.status, solver.solution.iterations))
     }
 
-    /// Solve the equality-constrained QP (dynamics rows of `a` only, after
-    /// `fill_a`/`fill_vectors`, and the slacks of soft groups pinned to
-    /// `ξ = 0` by extra equality rows); returns clarabel's iteration count.
-    fn solve_eq(&mut self, s: &SqpSettings) -> Result<u32, String> {
+    /// Fill the equality-constrained QP's `a_eq` and `b_eq` from `a` and `b`
+    /// (after `fill_a`/`fill_vectors`): the dynamics rows, and the slacks of
+    /// soft groups pinned to `ξ = 0` by extra equality rows. The pattern is
+    /// built once (the pattern of `a` is fixed); later the values are copied.
+    fn fill_eq(&mut self) {
         let me = self.layout.dyn_rows();
         let off_s = self.layout.xi_col();
         let (a, ae) = (&self.a, &mut self.a_eq);
-        ae.colptr.clear();
-        ae.rowval.clear();
-        ae.nzval.clear();
-        ae.colptr.push(0);
-        for c in 0..a.n {
-            for k in a.colptr[c]..a.colptr[c + 1] {
-                if a.rowval[k] < me {
-                    ae.rowval.push(a.rowval[k]);
-                    ae.nzval.push(a.nzval[k]);
+        if self.a_eq_src.is_empty() {
+            ae.colptr.clear();
+            ae.rowval.clear();
+            ae.colptr.push(0);
+            for c in 0..a.n {
+                for k in a.colptr[c]..a.colptr[c + 1] {
+                    if a.rowval[k] < me {
+                        ae.rowval.push(a.rowval[k]);
+                        self.a_eq_src.push(k);
+                    }
                 }
+                if c >= off_s {
+                    ae.rowval.push(me + c - off_s);
+                    self.a_eq_src.push(PIN);
+                }
+                ae.colptr.push(ae.rowval.len());
             }
-            if c >= off_s {
-                ae.rowval.push(me + c - off_s);
-                ae.nzval.push(1.0);
-            }
-            ae.colptr.push(ae.rowval.len());
+            ae.nzval.resize(ae.rowval.len(), 0.0);
+        }
+        debug_assert_eq!(ae.nzval.len(), self.a_eq_src.len());
+        for (v, &k) in ae.nzval.iter_mut().zip(&self.a_eq_src) {
+            *v = if k == PIN { 1.0 } else { a.nzval[k] };
         }
         self.b_eq[..me].copy_from_slice(&self.b[..me]);
         self.b_eq[me..].fill(0.0);
+    }
+
+    /// Solve the equality-constrained QP (after `fill_eq`) with clarabel;
+    /// returns clarabel's iteration count.
+    fn solve_eq(&mut self, s: &SqpSettings) -> Result<u32, String> {
         let solver = run_clarabel(
             &mut self.eq_solver,
             (&self.p, &self.q, &self.a_eq, &self.b_eq),
@@ -278,6 +300,36 @@ impl MsQp {
             s,
         )?;
         Ok(solver.solution.iterations)
+    }
+
+    /// The shortcut: solve the equality-constrained QP and, if its step
+    /// meets every inequality row, write it (and the multipliers) to `step`.
+    /// Returns whether it did and clarabel's iterations.
+    fn try_equality_step(
+        &mut self,
+        ocp: &Ocp,
+        s: &SqpSettings,
+        rows: &mut Vec<f64>,
+        step: &mut QpStep,
+    ) -> (bool, usize) {
+        self.fill_eq();
+        match self.solve_eq(s) {
+            Ok(it) => {
+                let sol = &self.eq_solver.as_ref().expect("solver").solution;
+                // only a fully solved QP (not clarabel's AlmostSolved)
+                let ok = sol.status == SolverStatus::Solved
+                    && clarabel_outcome(sol).is_ok()
+                    && self.inequalities_hold(&sol.x, rows);
+                if ok {
+                    self.write_equality_step(ocp, &sol.x, &sol.z, step);
+                }
+                (ok, it as usize)
+            }
+            Err(_) => {
+                self.eq_solver = None;
+                (false, 0)
+            }
+        }
     }
 
     /// Whether `dz` satisfies every inequality row of the full QP, with the
@@ -398,20 +450,10 @@ impl QpSubsolver for ClarabelQp {
         qp.fill_a(ocp, d.lin);
         self.iters = 0;
         if s.qp_equality_shortcut {
-            match qp.solve_eq(s) {
-                Ok(it) => {
-                    self.iters = it as usize;
-                    let sol = &qp.eq_solver.as_ref().expect("solver").solution;
-                    // only a fully solved QP (not clarabel's AlmostSolved)
-                    if sol.status == SolverStatus::Solved
-                        && clarabel_outcome(sol).is_ok()
-                        && qp.inequalities_hold(&sol.x, &mut self.rows)
-                    {
-                        qp.write_equality_step(ocp, &sol.x, &sol.z, step);
-                        return QpOutcome::Solved;
-                    }
-                }
-                Err(_) => qp.eq_solver = None,
+            let (done, it) = qp.try_equality_step(ocp, s, &mut self.rows, step);
+            self.iters = it;
+            if done {
+                return QpOutcome::Solved;
             }
         }
         let it = match qp.solve(s) {
