@@ -170,6 +170,9 @@ fn paper_variants_differ_from_paper_only_where_they_say() {
     let mut want = paper.clone();
     want.plant.pushes = hard.plant.pushes.clone();
     want.controller.limits.q_min[2] = -0.75;
+    // the push makes the foot land with a pulling impulse: both keep walking
+    // to show the hard/soft difference, and report the violations
+    want.plant.contact.end_run = false;
     assert_eq!(renamed(hard.clone()), want);
     want.controller.limits.q_soft[2] = nmpc_core::Softness::Soft {
         l1: 1000.0,
