@@ -722,10 +722,11 @@ fn log_columns<'py>(py: Python<'py>, r: &RunResult) -> PyResult<Bound<'py, PyDic
         PyArray1::from_vec(py, rows.iter().map(|r| r.step as i64).collect()),
     )?;
     type Block = fn(&walker_sim::LogRow) -> &[f64; 5];
-    let blocks: [(&str, Block); 7] = [
+    let blocks: [(&str, Block); 8] = [
         ("theta", |r| &r.theta),
         ("thetadot", |r| &r.thetadot),
         ("theta_ref", |r| &r.theta_ref),
+        ("theta_ref_nominal", |r| &r.theta_ref_nominal),
         ("tau", |r| &r.tau),
         ("tau_nmpc", |r| &r.tau_nmpc),
         ("td_true", |r| &r.td_true),
@@ -773,6 +774,22 @@ fn log_columns<'py>(py: Python<'py>, r: &RunResult) -> PyResult<Bound<'py, PyDic
         "fallback",
         PyArray1::from_vec(py, rows.iter().map(|r| r.fallback).collect()),
     )?;
+    // what the law saw, after every other column (only with a sensors section)
+    type Measured = fn(&walker_sim::LogRow) -> Option<&[f64; 5]>;
+    let measured: [(&str, Measured); 2] = [
+        ("theta_meas", |r| r.theta_meas.as_ref()),
+        ("thetadot_meas", |r| r.thetadot_meas.as_ref()),
+    ];
+    if rows.first().is_some_and(|r| r.theta_meas.is_some()) {
+        for (name, get) in measured {
+            for k in 0..5 {
+                d.set_item(
+                    format!("{name}{}", k + 1),
+                    PyArray1::from_vec(py, f(&|r| get(r).map_or(f64::NAN, |a| a[k]))),
+                )?;
+            }
+        }
+    }
     Ok(d)
 }
 
