@@ -53,6 +53,13 @@ impl SolveStatus {
     }
 }
 
+/// The lower-case log name ([`SolveStatus::as_str`]).
+impl std::fmt::Display for SolveStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// A failure that stops a solve before it can report (invalid input, a
 /// backend that is not compiled in, dimension mismatch).
 #[derive(Debug, Clone, PartialEq, Error)]

@@ -10,14 +10,6 @@ use crate::{Vec10, Vec5};
 use biped_model::{generalized_to_actuator, BipedModel, Phase};
 use thiserror::Error;
 
-// (kept here rather than beside the enum while the backend module is being
-// reorganized; the lower-case log name)
-impl std::fmt::Display for SolveStatus {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
 /// One point of a reference gait, in the labels of its step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RefPoint {
