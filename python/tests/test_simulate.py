@@ -115,27 +115,36 @@ def test_dataframe_has_the_same_columns_and_values(runs):
 
 
 def test_the_gil_is_released_while_simulating(tmp_path):
-    sc = bn.Scenario.load(short_scenario(tmp_path, steps=1))
-    ticks = 0
-    stop = threading.Event()
+    """Another Python thread keeps running while simulate() runs.
 
-    def count():
-        nonlocal ticks
-        while not stop.is_set():
-            ticks += 1
-            time.sleep(0.001)
+    The run happens in a worker thread between two timestamps; the main
+    thread stamps the clock about once a millisecond. With the GIL held for
+    the whole run no stamp could fall inside the run (the main thread could
+    only stamp before and after it), so the largest gap between stamps
+    inside it would be the whole run. Released, the gaps are the sleeps.
+    The check compares the gap with the run's own length, not with a fixed
+    time, so a slow or loaded machine does not change the verdict."""
+    sc = bn.Scenario.load(short_scenario(tmp_path, steps=2))
+    span = {}
 
-    th = threading.Thread(target=count)
-    th.start()
-    t0 = time.perf_counter()
-    bn.simulate(sc, as_frame=False)
-    dt = time.perf_counter() - t0
-    stop.set()
-    th.join()
-    # with the GIL held for the whole run the other thread would not count
-    # at all; released, it counts about once per millisecond
-    assert dt > 0.2
-    assert ticks > 0.2 * dt / 0.001, f"{ticks} counts in {dt:.2f} s"
+    def run():
+        span["start"] = time.perf_counter()
+        bn.simulate(sc, as_frame=False)
+        span["end"] = time.perf_counter()
+
+    worker = threading.Thread(target=run)
+    stamps = [time.perf_counter()]
+    worker.start()
+    while worker.is_alive():
+        time.sleep(0.001)
+        stamps.append(time.perf_counter())
+    worker.join()
+    start, end = span["start"], span["end"]
+    inside = [start] + [s for s in stamps if start < s < end] + [end]
+    gap = max(b - a for a, b in zip(inside, inside[1:]))
+    run_s = end - start
+    assert len(inside) > 3, f"no stamp inside the {run_s:.3f} s run"
+    assert gap < 0.5 * run_s, f"largest gap {gap:.3f} s of a {run_s:.3f} s run"
 
 
 def test_overrides_as_walk_flags(tmp_path):
