@@ -260,6 +260,20 @@ impl ControlLaw {
         r.map_err(SenseError::from)
     }
 
+    /// Restart the observer at `meas` (zero estimate), as at construction.
+    ///
+    /// # Errors
+    /// [`SenseError::BadMeasurement`] for a non-finite angle or rate (the
+    /// observer is left as it was).
+    pub fn reset_observer(&mut self, meas: &Measurement) -> Result<(), SenseError> {
+        if let Some(bad) = first_non_finite(&meas.theta, &meas.thetadot) {
+            return Err(SenseError::BadMeasurement(bad));
+        }
+        self.observer.reset(meas)?;
+        self.td_hat = self.observer.estimate();
+        Ok(())
+    }
+
     /// The landing foot of `step` touched down at `t` at world x `foot_x`,
     /// `meas` the state right after the leg switch (new labels): the
     /// preparation made for the regular next tick is dropped (the touchdown

@@ -51,9 +51,38 @@
 //! ticks: the tick after a full control period uses it; a touchdown drops
 //! it (its tick comes early, in the next step's labels), and a lift-off
 //! inside the period makes the controller undo it (the phase differs).
+//!
+//! ## The robot's interface: [`BipedController`]
+//!
+//! A robot has a left and a right leg; the law speaks of a stance and a
+//! swing leg. [`BipedController`] owns the [`ControlLaw`] and the phase
+//! machine between the two (touchdown from the contact flags, lift-off,
+//! the leg switch of the observer and the NMPC iterate, re-phasing), and
+//! speaks the fixed frame ([`frames`]): every angle a pitch about the
+//! robot's left-pointing axis, positive when a link's upper end is ahead.
+//! The native input is the link pitches `a` and their rates
+//! ([`JointState`]; [`JointAngles`] converts from trunk pitch + hip and
+//! knee angles); with the stance leg `S` and the other leg `W`,
+//!
+//! ```text
+//! θ = ( a_shank,S, a_thigh,S, a_trunk, −a_thigh,W, −a_shank,W )        (spec Section 1)
+//! τ = ( −τ_ankle,S, τ_knee,S, τ_hip,S, −τ_hip,W, τ_knee,W ),  τ_ankle,W = 0   (Section 6)
+//! ```
+//!
+//! The call per sensor sample is `sense → tick (when due) → command`
+//! ([`BipedController::step`] does all three); docs/controller.md shows how
+//! another simulator connects.
 
+mod biped;
+pub mod frames;
 mod law;
 mod reference;
+
+pub use biped::{
+    BipedController, BuildError, ControllerEvent, ControllerSettings, Diagnostics, ExactTouchdown,
+    Output, PlantFacts, Sample, Sensed,
+};
+pub use frames::{Contact, JointAngles, JointState, JointTorques, Leg, LegTorques, LinkAngles};
 
 pub use law::{Actuation, ControlLaw, LawError, LawSettings, SenseError, SensorEvent, TickOutcome};
 pub use reference::{sample_labels, ReferenceAdapter};
