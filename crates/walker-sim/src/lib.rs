@@ -53,5 +53,8 @@ pub use scenario::{
     ObserverConfig, PlantSettings, Push, PushPoint, Scenario, ScenarioError, SimSettings,
 };
 pub use sensors::{RateSensing, SensingSummary, SensorSettings};
-pub use sim::{FailedTick, RunOptions, RunResult, SimError, Simulation, SLACK_EVENT_THRESHOLD};
+pub use sim::{
+    controller_for, controller_settings, FailedTick, RunOptions, RunResult, SimError, Simulation,
+    FIRST_STANCE, SLACK_EVENT_THRESHOLD,
+};
 pub use stats::{AbsError, Distribution, PhaseTiming, RunStatus, Summary};
