@@ -340,11 +340,7 @@ impl JointState {
         self.angles
             .first_non_finite()
             .map(|s| format!("angles.{s}"))
-            .or_else(|| {
-                self.rates
-                    .first_non_finite()
-                    .map(|s| format!("rates.{s}"))
-            })
+            .or_else(|| self.rates.first_non_finite().map(|s| format!("rates.{s}")))
     }
 }
 

@@ -171,7 +171,10 @@ impl std::fmt::Display for ControllerEvent {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::Touchdown { t, leg, step } => {
-                write!(f, "t = {t:.6} s: {leg} foot touched down, step {step} ended")
+                write!(
+                    f,
+                    "t = {t:.6} s: {leg} foot touched down, step {step} ended"
+                )
             }
             Self::Liftoff { t, leg, early } => {
                 let how = if *early { "early" } else { "scheduled" };
@@ -256,4 +259,3 @@ pub struct Output {
     /// The tick this call ran ([`super::BipedController::step`] only).
     pub tick: Option<TickOutcome>,
 }
-

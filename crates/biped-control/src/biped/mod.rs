@@ -18,9 +18,12 @@
 //!          touchdown: S ← W, step += 1, re-phase, relabel, tick now
 //! ```
 //!
-//! * Double support: both flags set. The rear foot is the leg `W ≠ S`. A
-//!   cleared rear flag is the lift-off (`early` when before the scheduled
-//!   end of the DSP, [`Diagnostics::liftoff_at`]).
+//! * Double support: both flags set. The rear foot is the leg `W ≠ S`. It
+//!   ends at the first sample whose rear flag is cleared (`early` when
+//!   before the scheduled end of the DSP, [`Diagnostics::liftoff_at`]), or
+//!   at the sample after the first one at or past the scheduled end (the
+//!   controller commands the lift-off there, whatever the flag says: a
+//!   foot that drags is the next rule's case).
 //! * Single support: a touchdown is the *rising edge* of the swing foot's
 //!   flag: the flag must have been seen cleared at a sample of this single
 //!   support before it counts. A swing flag still set after the lift-off
@@ -178,11 +181,30 @@ impl BipedController {
     /// The sample's work: the phase machine, the observer over the period
     /// that ends now, and at a touchdown the leg switch (stance, observer,
     /// and at the next tick the NMPC iterate) and the re-phasing of the
-    /// reference. Never fails: what it cannot use is an event.
+    /// reference. Never fails: what it cannot use is an event — a
+    /// non-finite value (the observer holds its estimate; the tick holds the
+    /// last NMPC torque), or a time that is not finite or not after the last
+    /// sample's (the whole sample is dropped: no phase change, no tick).
     pub fn sense(&mut self, sample: &Sample) -> Sensed {
         let mut ev = Vec::new();
         let t0 = Instant::now();
         let (tick_due, touchdown) = match self.last {
+            _ if !sample.t.is_finite() => {
+                let detail = format!("t = {}", sample.t);
+                ev.push(ControllerEvent::BadMeasurement {
+                    t: sample.t,
+                    detail,
+                });
+                (false, false)
+            }
+            Some((t_prev, _)) if sample.t <= t_prev => {
+                let detail = format!("t = {}: not after the last sample's t = {t_prev}", sample.t);
+                ev.push(ControllerEvent::BadMeasurement {
+                    t: sample.t,
+                    detail,
+                });
+                (false, false)
+            }
             None => (self.start(sample, &mut ev), false),
             Some((t_prev, _)) => self.advance(sample, t_prev, &mut ev),
         };
@@ -321,7 +343,10 @@ impl BipedController {
             }
             (false, rear) => {
                 let (leg, reason) = if rear {
-                    (m.stance.other(), "only the non-stance foot is down at the start")
+                    (
+                        m.stance.other(),
+                        "only the non-stance foot is down at the start",
+                    )
                 } else {
                     (m.stance, "no foot is down at the start")
                 };
@@ -358,16 +383,19 @@ impl BipedController {
     ) -> (bool, bool) {
         self.since_tick += 1;
         let t = sample.t;
+        // the double support ends with the period after the sample at or
+        // past the scheduled lift-off (the controller commands it there)
+        let scheduled = self.machine.phase == Phase::Dsp && t_prev >= self.liftoff_at() - 1e-9;
         // the phase over (t_prev, t]: the simulator's, else the previous
-        // sample's with single support from the scheduled lift-off on
+        // sample's, single support from the scheduled lift-off on
         let integrated = sample.facts.integrated_phase.unwrap_or(
-            if self.machine.phase == Phase::Dsp && t_prev < self.liftoff_at() - 1e-9 {
+            if self.machine.phase == Phase::Dsp && !scheduled {
                 Phase::Dsp
             } else {
                 Phase::Ssp
             },
         );
-        if self.contact_flags(sample, ev) {
+        if self.contact_flags(sample, scheduled, ev) {
             self.leg_switch(sample, ev);
             return (true, true);
         }
@@ -385,8 +413,14 @@ impl BipedController {
         (self.since_tick >= self.samples_per_tick, false)
     }
 
-    /// Update the phase machine from the flags; true at a touchdown.
-    fn contact_flags(&mut self, sample: &Sample, ev: &mut Vec<ControllerEvent>) -> bool {
+    /// Update the phase machine from the flags (`scheduled`: the double
+    /// support has reached its scheduled end); true at a touchdown.
+    fn contact_flags(
+        &mut self,
+        sample: &Sample,
+        scheduled: bool,
+        ev: &mut Vec<ControllerEvent>,
+    ) -> bool {
         let (t, c) = (sample.t, sample.contact);
         let liftoff_at = self.liftoff_at();
         let m = &mut self.machine;
@@ -402,15 +436,14 @@ impl BipedController {
         m.stance_off = stance_off;
         match m.phase {
             Phase::Dsp => {
-                if !c.of(other) {
-                    let early = t < liftoff_at - 1e-9;
+                if scheduled || !c.of(other) {
                     ev.push(ControllerEvent::Liftoff {
                         t,
                         leg: other,
-                        early,
+                        early: t < liftoff_at - 1e-9,
                     });
                     m.phase = Phase::Ssp;
-                    m.swing_seen_off = true;
+                    m.swing_seen_off = !c.of(other);
                 }
                 false
             }

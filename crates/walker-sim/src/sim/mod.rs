@@ -148,9 +148,8 @@ impl Simulation {
             Sensing::new(ss, sc.seed, dt, model, &s0.theta, &s0.thetadot)
         });
         let settings = setup::controller_settings(&sc);
-        let controller =
-            BipedController::new(start.nominal.clone(), &settings, start.reference)
-                .map_err(|e| SimError::Setup(e.to_string()))?;
+        let controller = BipedController::new(start.nominal.clone(), &settings, start.reference)
+            .map_err(|e| SimError::Setup(e.to_string()))?;
         let sensor_periods = (sc.simulation.control_period / sc.sensor_period()).round() as usize;
         let plant_steps = (sc.sensor_period() / sc.simulation.dt).round() as usize;
         let init_correction = start.init_correction;

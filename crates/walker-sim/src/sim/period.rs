@@ -181,7 +181,9 @@ impl Simulation {
                         after.t,
                         after.step,
                         EventKind::BadMeasurement,
-                        format!("sensor sample dropped ({detail}): the observer holds its estimate"),
+                        format!(
+                            "sensor sample dropped ({detail}): the observer holds its estimate"
+                        ),
                     );
                 }
                 ControllerEvent::ObserverFailed { error, .. } => {

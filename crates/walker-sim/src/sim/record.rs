@@ -26,7 +26,6 @@ impl Simulation {
         td
     }
 
-
     /// Count and log what the tick's solve did.
     pub(super) fn record_tick(&mut self, st: &PlantState, tick: &TickOutcome) {
         let out = &tick.control;
@@ -117,7 +116,13 @@ impl Simulation {
         self.last_slack = slack;
     }
 
-    pub(super) fn push_row(&mut self, s: &PlantState, tau: &Vec5, td_true: &Vec5, tick: &TickOutcome) {
+    pub(super) fn push_row(
+        &mut self,
+        s: &PlantState,
+        tau: &Vec5,
+        td_true: &Vec5,
+        tick: &TickOutcome,
+    ) {
         let r = sample_labels(self.reference(), s.step, s.t);
         // the nominal schedule's reference, in this step's labels
         let nom = self.nominal_reference.sample(s.t);
