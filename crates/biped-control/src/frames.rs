@@ -1,24 +1,24 @@
 //! The robot's fixed frame (left/right legs) and its exact maps to and from
 //! the spec's labels of a step (stance leg first).
 //!
-//! Every angle is a pitch angle about the robot's lateral axis pointing to
+//! Every link angle is a pitch about the robot's lateral axis pointing to
 //! its **left** (right-hand rule): with the world x forward and y up
-//! (spec Section 1; MuJoCo's x forward, z up, hinge axis `0 1 0`), a
-//! positive angle turns a link's upper end forward. In the side view with
-//! the robot walking to the right, positive is clockwise.
+//! (spec Section 1; MuJoCo's x forward, z up, axis `0 1 0`), a positive
+//! pitch turns a link's upper end forward. In the side view with the robot
+//! walking to the right, positive is clockwise.
 //!
 //! * Link pitch `a` (the native input, [`LinkAngles`]): the angle of the
 //!   link's lower→upper direction from the upward vertical. The lower end
 //!   of a shank is the foot, of a thigh the knee, of the trunk the hip.
-//! * Joint angle ([`JointAngles`]): the child's pitch minus the parent's,
-//!   the tree rooted at the trunk: `hip = a_thigh − a_trunk` (positive:
-//!   the knee moves back, hip extension), `knee = a_shank − a_thigh`
-//!   (positive: the foot moves back, knee flexion), and for a foot flat on
-//!   the ground `ankle = a_foot − a_shank = −a_shank`. These are the hinge
-//!   angles of an MJCF tree rooted at the trunk with every axis `0 1 0`.
+//! * Joint angle ([`JointAngles`]), each positive in flexion:
+//!   `hip = a_trunk − a_thigh` (the knee moves forward),
+//!   `knee = a_shank − a_thigh` (the foot moves back) and, for a foot flat
+//!   on the ground, `ankle = a_shank − a_foot = a_shank` (the shank leans
+//!   forward over the foot). These are the hinge angles of the floating
+//!   MJCF model of `cargo xtask mjcf` (docs/python.md: hip and ankle axes
+//!   −y, knee +y).
 //! * Joint torque ([`JointTorques`]): conjugate to the joint angle (power
-//!   `τ · q̇`): the torque of the hinge on its child link, as a MuJoCo
-//!   motor on that hinge applies it.
+//!   `τ · q̇`), as a motor on that hinge applies it.
 //!
 //! With `S` the stance leg and `W` the other one (the swing leg in single
 //! support, the rear leg in double support), the spec's absolute angles
@@ -26,8 +26,8 @@
 //!
 //! ```text
 //! θ = ( a_shank,S,  a_thigh,S,  a_trunk,  −a_thigh,W,  −a_shank,W )
-//! q = R θ = ( −ankle_S, knee_S, hip_S, −hip_W, knee_W )
-//! τ = ( −τ_ankle,S, τ_knee,S, τ_hip,S, −τ_hip,W, τ_knee,W ),   τ_ankle,W = 0
+//! q = R θ = ( ankle_S, knee_S, −hip_S, hip_W, knee_W )
+//! τ = ( τ_ankle,S, τ_knee,S, −τ_hip,S, τ_hip,W, τ_knee,W ),   τ_ankle,W = 0
 //! ```
 //!
 //! (the swing links of convention B are measured from the downward
@@ -197,14 +197,14 @@ impl LinkAngles {
         }
     }
 
-    /// The joint angles (or rates): `hip = a_thigh − a_trunk`,
+    /// The joint angles (or rates): `hip = a_trunk − a_thigh`,
     /// `knee = a_shank − a_thigh`, the trunk pitch kept.
     pub fn to_joints(&self) -> JointAngles {
         JointAngles {
             trunk: self.trunk,
-            left_hip: self.left_thigh - self.trunk,
+            left_hip: self.trunk - self.left_thigh,
             left_knee: self.left_shank - self.left_thigh,
-            right_hip: self.right_thigh - self.trunk,
+            right_hip: self.trunk - self.right_thigh,
             right_knee: self.right_shank - self.right_thigh,
         }
     }
@@ -243,9 +243,9 @@ impl LinkAngles {
 pub struct JointAngles {
     /// Trunk pitch.
     pub trunk: f64,
-    /// Left hip `a_thigh − a_trunk`.
+    /// Left hip `a_trunk − a_thigh` (flexion positive).
     pub left_hip: f64,
-    /// Left knee `a_shank − a_thigh`.
+    /// Left knee `a_shank − a_thigh` (flexion positive).
     pub left_knee: f64,
     /// Right hip.
     pub right_hip: f64,
@@ -276,10 +276,10 @@ impl JointAngles {
         ]
     }
 
-    /// The link pitches: `a_thigh = a_trunk + hip`, `a_shank = a_thigh + knee`.
+    /// The link pitches: `a_thigh = a_trunk − hip`, `a_shank = a_thigh + knee`.
     pub fn to_links(&self) -> LinkAngles {
-        let lt = self.trunk + self.left_hip;
-        let rt = self.trunk + self.right_hip;
+        let lt = self.trunk - self.left_hip;
+        let rt = self.trunk - self.right_hip;
         LinkAngles {
             trunk: self.trunk,
             left_thigh: lt,
@@ -347,11 +347,11 @@ impl JointState {
 /// The torques of one leg's joints [N m], each conjugate to its joint angle.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LegTorques {
-    /// Hip (on the thigh, relative to the trunk).
+    /// Hip, conjugate to `a_trunk − a_thigh`.
     pub hip: f64,
-    /// Knee (on the shank, relative to the thigh).
+    /// Knee, conjugate to `a_shank − a_thigh`.
     pub knee: f64,
-    /// Ankle (on the foot, relative to the shank); 0 unless the leg is the
+    /// Ankle, conjugate to `a_shank − a_foot`; 0 unless the leg is the
     /// stance leg (point feet: the other ankle is not actuated).
     pub ankle: f64,
 }
@@ -398,16 +398,16 @@ impl JointTorques {
     }
 
     /// From the spec's actuator torques `τ` (Section 6) of a step whose
-    /// stance leg is `stance`: `ankle_S = −τ0, knee_S = τ1, hip_S = τ2,
-    /// hip_W = −τ3, knee_W = τ4, ankle_W = 0` (exact).
+    /// stance leg is `stance`: `ankle_S = τ0, knee_S = τ1, hip_S = −τ2,
+    /// hip_W = τ3, knee_W = τ4, ankle_W = 0` (exact).
     pub fn from_labels(tau: &Vec5, stance: Leg) -> Self {
         let s = LegTorques {
-            hip: tau[2],
+            hip: -tau[2],
             knee: tau[1],
-            ankle: -tau[0],
+            ankle: tau[0],
         };
         let w = LegTorques {
-            hip: -tau[3],
+            hip: tau[3],
             knee: tau[4],
             ankle: 0.0,
         };
@@ -422,7 +422,7 @@ impl JointTorques {
     /// not `stance` is not part of τ and is ignored).
     pub fn to_labels(&self, stance: Leg) -> Vec5 {
         let (s, w) = (self.leg(stance), self.leg(stance.other()));
-        Vec5::new(-s.ankle, s.knee, s.hip, -w.hip, w.knee)
+        Vec5::new(s.ankle, s.knee, -s.hip, w.hip, w.knee)
     }
 
     /// Left and right exchanged.

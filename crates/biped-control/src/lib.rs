@@ -58,15 +58,17 @@
 //! swing leg. [`BipedController`] owns the [`ControlLaw`] and the phase
 //! machine between the two (touchdown from the contact flags, lift-off,
 //! the leg switch of the observer and the NMPC iterate, re-phasing), and
-//! speaks the fixed frame ([`frames`]): every angle a pitch about the
-//! robot's left-pointing axis, positive when a link's upper end is ahead.
-//! The native input is the link pitches `a` and their rates
-//! ([`JointState`]; [`JointAngles`] converts from trunk pitch + hip and
-//! knee angles); with the stance leg `S` and the other leg `W`,
+//! speaks the fixed frame ([`frames`]): every link angle a pitch about the
+//! robot's left-pointing axis, positive when a link's upper end is ahead;
+//! joint angles `hip = a_trunk − a_thigh`, `knee = a_shank − a_thigh`,
+//! `ankle = a_shank − a_foot`, positive in flexion. The native input is the
+//! link pitches `a` and their rates ([`JointState`]; [`JointAngles`]
+//! converts from trunk pitch + hip and knee angles); with the stance leg
+//! `S` and the other leg `W`,
 //!
 //! ```text
 //! θ = ( a_shank,S, a_thigh,S, a_trunk, −a_thigh,W, −a_shank,W )        (spec Section 1)
-//! τ = ( −τ_ankle,S, τ_knee,S, τ_hip,S, −τ_hip,W, τ_knee,W ),  τ_ankle,W = 0   (Section 6)
+//! τ = ( τ_ankle,S, τ_knee,S, −τ_hip,S, τ_hip,W, τ_knee,W ),  τ_ankle,W = 0   (Section 6)
 //! ```
 //!
 //! The call per sensor sample is `sense → tick (when due) → command`

@@ -79,7 +79,7 @@ proptest! {
     #[test]
     fn the_torques_are_conjugate_to_the_joint_angles(v in rates(5.0), tau in torques(80.0), stance in leg()) {
         // spec: power τ · q̇ with q̇ = R θ̇; fixed frame: Σ hip, knee torques
-        // times their joint rates, plus the stance ankle (ankle = −a_shank)
+        // times their joint rates, plus the stance ankle (ankle = a_shank)
         let spec = tau.dot(&(r_matrix() * v));
         let t = JointTorques::from_labels(&tau, stance);
         let rates = LinkAngles::from_labels(&v, stance);
@@ -87,7 +87,7 @@ proptest! {
         let (_, shank_s) = rates.leg(stance);
         let (l, r) = (t.left, t.right);
         let fixed = l.hip * q.left_hip + l.knee * q.left_knee + r.hip * q.right_hip
-            + r.knee * q.right_knee + t.leg(stance).ankle * (-shank_s);
+            + r.knee * q.right_knee + t.leg(stance).ankle * shank_s;
         prop_assert!((spec - fixed).abs() < 1e-9 * (1.0 + spec.abs()), "{spec} vs {fixed}");
     }
 }
@@ -111,6 +111,17 @@ fn arrays_have_the_documented_order() {
     assert_eq!(t.to_array(), [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
     // stance left: θ = (a_shank,L, a_thigh,L, trunk, −a_thigh,R, −a_shank,R)
     assert_eq!(a.to_labels(Leg::Left), Vec5::new(3.0, 2.0, 1.0, -4.0, -5.0));
+    // joint angles, flexion positive: hip = trunk − thigh, knee = shank − thigh
+    assert_eq!(
+        a.to_joints(),
+        JointAngles::from_array([1.0, -1.0, 1.0, -3.0, 1.0])
+    );
+    // the spec's q = Rθ, stance left: (ankle_L, knee_L, −hip_L, hip_R, knee_R)
+    let q = r_matrix() * a.to_labels(Leg::Left);
+    assert_eq!(q, Vec5::new(3.0, 1.0, 1.0, -3.0, 1.0));
+    // τ the same way: (τ_ankle,L, τ_knee,L, −τ_hip,L, τ_hip,R, τ_knee,R)
+    let tl = JointTorques::from_labels(&Vec5::new(1.0, 2.0, 3.0, 4.0, 5.0), Leg::Left);
+    assert_eq!(tl.to_array(), [-3.0, 2.0, 1.0, 4.0, 5.0, 0.0]);
     assert_eq!(a.first_non_finite(), None, "finite values are not reported");
     let bad = LinkAngles {
         right_thigh: f64::NAN,
