@@ -13,9 +13,12 @@
 //! lift-off at the scheduled time, or early when λ_y ≤ 0
 //! ```
 //!
-//! The controller is `biped-control`'s [`biped_control::ControlLaw`] (NMPC,
-//! observer compensation, saturation, re-phasing, leg switch): this crate
-//! only simulates the plant and calls it. The observer runs at the sensor
+//! The controller is `biped-control`'s [`biped_control::BipedController`]
+//! (NMPC, observer compensation, saturation, phase machine, re-phasing, leg
+//! switch): this crate only simulates the plant and drives it through that
+//! interface — the joint state of the left and right legs, contact flags
+//! from the plant's phase and the plant's exact facts in, joint torques out
+//! ([`controller_for`] builds the same controller for another simulator). The observer runs at the sensor
 //! rate; the NMPC at the control rate. The
 //! true lumped disturbance logged as `td_true` is what the nominal model does
 //! not explain: `D̄θ̈ + H̄ + Ḡ − Rᵀτ − Jᵀλ` (friction, pushes and parameter
