@@ -4,9 +4,18 @@
 //!
 //! Frames and signs are those of [`crate::frames`]. Internally the law
 //! works in the labels of the current step (stance leg first); the
-//! controller keeps the stance leg `S` and maps every sample
-//! `(θ, θ̇) = (A_S a, A_S ȧ)` and every command `τ_fixed = B_S τ` with the
-//! exact sign permutations of the frames module.
+//! controller keeps the stance leg `S` (the other leg `W`) and maps every
+//! sample and every command with exact sign permutations:
+//!
+//! ```text
+//! (θ, θ̇) = (A_S a, A_S ȧ):   θ = ( a_shank,S, a_thigh,S, a_trunk, −a_thigh,W, −a_shank,W )
+//! τ_fixed = B_S τ:            hip_S = −τ2, knee_S = τ1, ankle_S = τ0,
+//!                             hip_W =  τ3, knee_W = τ4, ankle_W = 0
+//! ```
+//!
+//! With `M` the left/right exchange, `A_Right M = A_Left` and
+//! `B_Right = M B_Left`: a mirrored robot (mirrored samples, the other leg
+//! standing first) gets the mirrored torques, bit for bit.
 //!
 //! ## The phase machine (from the contact flags)
 //!
