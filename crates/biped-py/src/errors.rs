@@ -27,6 +27,13 @@ pyo3::create_exception!(
     "A simulation could not be set up or stopped on an internal error."
 );
 
+pyo3::create_exception!(
+    biped_nmpc,
+    OcpError,
+    BipedError,
+    "An OCP instance does not parse or is invalid; the message names the field."
+);
+
 /// A dynamics error as a [`DynamicsError`], prefixed by the call's name.
 pub(crate) fn dyn_err(what: &str, e: biped_model::DynamicsError) -> PyErr {
     DynamicsError::new_err(format!("{what}: {e}"))

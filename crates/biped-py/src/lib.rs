@@ -16,6 +16,9 @@
 //! * [`simulate`] (`biped_nmpc.simulate`): one closed-loop run of
 //!   `walker_sim::Simulation`, the GIL released while it runs; the log as
 //!   columns named as in `log.csv`;
+//! * [`ocp`] (`biped_nmpc.Ocp`): one tick's OCP exported from a run, its
+//!   JSON instance read and written, solved or evaluated with any backend
+//!   (the report of `cargo xtask solve --json`);
 //! * [`functions`]: the angle and torque maps (`q = Rθ`, `T = Rᵀτ`), the
 //!   leg switch, the seed's initial condition;
 //! * [`convert`]: arguments in (the checks that name a bad argument) and
@@ -31,14 +34,16 @@ mod convert;
 mod errors;
 mod functions;
 mod model;
+mod ocp;
 mod scenario;
 mod simulate;
 
 use pyo3::prelude::*;
 
-use errors::{BipedError, DynamicsError, ScenarioError, SimulationError};
+use errors::{BipedError, DynamicsError, OcpError, ScenarioError, SimulationError};
 use functions::*;
 use model::PyModel;
+use ocp::PyOcp;
 use scenario::PyScenario;
 
 /// The native module `biped_nmpc._biped_nmpc`.
@@ -51,8 +56,10 @@ fn biped_nmpc_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ScenarioError", py.get_type::<ScenarioError>())?;
     m.add("DynamicsError", py.get_type::<DynamicsError>())?;
     m.add("SimulationError", py.get_type::<SimulationError>())?;
+    m.add("OcpError", py.get_type::<OcpError>())?;
     m.add_class::<PyModel>()?;
     m.add_class::<PyScenario>()?;
+    m.add_class::<PyOcp>()?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(relative_angles, m)?)?;
     m.add_function(wrap_pyfunction!(actuator_to_generalized, m)?)?;

@@ -11,6 +11,9 @@ positive when the distal end is ahead; SI units, radians).
 - :func:`simulate`: one closed-loop run (NMPC + observer on the project's
   plant) returning the log (a pandas DataFrame when pandas is installed, else
   a dict of numpy arrays), the events, the summary and the failed ticks.
+- :class:`Ocp`: one control tick's optimal control problem, exported from a
+  run (``cargo xtask ocp``), read/written as JSON (docs/ocp-schema.md) and
+  solved with any backend (the report of ``cargo xtask solve --json``).
 
 Errors are Python exceptions with the Rust message: :class:`BipedError` and
 its subclasses, ``ValueError``/``TypeError`` naming a bad argument,
@@ -30,6 +33,8 @@ from ._biped_nmpc import (
     BipedError,
     DynamicsError,
     Model,
+    Ocp,
+    OcpError,
     Scenario,
     ScenarioError,
     SimulationError,
@@ -47,6 +52,8 @@ __all__ = [
     "BipedError",
     "DynamicsError",
     "Model",
+    "Ocp",
+    "OcpError",
     "Scenario",
     "ScenarioError",
     "SimResult",

@@ -25,6 +25,9 @@ class DynamicsError(BipedError):
 class SimulationError(BipedError):
     """A simulation could not be set up or stopped on an internal error."""
 
+class OcpError(BipedError):
+    """An OCP instance does not parse or is invalid; the message names the file and the field."""
+
 class Model:
     """The rigid-body model of the planar five-link biped (spec Sections 1-10).
 
@@ -109,6 +112,65 @@ class Scenario:
     def plant_params(self) -> Dict[str, Any]: ...
     def __getitem__(self, key: str) -> Any: ...
     def keys(self) -> Any: ...
+
+class Ocp:
+    """One control tick's optimal control problem (spec Section 11), the JSON
+    instance of docs/ocp-schema.md (``biped-nmpc/ocp/1``).
+
+    ``Ocp.from_scenario(sc, t)`` is ``cargo xtask ocp --at t``;
+    ``solve(backend)`` is ``cargo xtask solve --json`` (the same keys and
+    values, wall times aside); ``evaluate(tau)`` is ``--evaluate``.
+    """
+
+    @staticmethod
+    def from_scenario(
+        scenario: Scenario,
+        t: float,
+        *,
+        backend: Optional[str] = None,
+        horizon: Optional[Tuple[int, int]] = None,
+    ) -> Ocp:
+        """The problem of the first control tick at or after ``t`` [s] of the
+        closed loop (GIL released while it runs); ``backend`` runs the loop
+        with another backend, ``horizon=(np, nc)`` builds the tick's problem
+        for another horizon."""
+    @staticmethod
+    def load(path: Union[str, os.PathLike[str]]) -> Ocp:
+        """Read an instance file (JSON); FileNotFoundError, OcpError naming the field."""
+    @staticmethod
+    def from_json(text: str, origin: str = "<string>") -> Ocp: ...
+    @staticmethod
+    def from_dict(d: Dict[str, Any], origin: str = "<dict>") -> Ocp: ...
+    def to_json(self) -> str:
+        """Pretty JSON, exactly as ``cargo xtask ocp`` writes it."""
+    def save(self, path: Union[str, os.PathLike[str]]) -> None:
+        """Write ``to_json()`` and a newline to ``path``."""
+    def to_dict(self) -> Dict[str, Any]: ...
+    def with_initial_guess(self, tau: Optional[npt.ArrayLike]) -> Ocp:
+        """A copy with ``initial_guess`` = ``tau`` (Nc×5 [N m]), or none."""
+    def solve(self, backend: str = "sqp", *, cold: bool = False) -> Dict[str, Any]:
+        """Solve (GIL released): the dict of ``cargo xtask solve --json``
+        (``status``, ``cost``, ``iterations``, ``qp_iterations``,
+        ``max_violation``, ``kkt_residual``, ``worst_violations``,
+        ``rollout_cost``, ``solve_time_ms``, ``times_ms``, ...) with ``tau``
+        (Nc×5) and ``x`` (Np×10) as numpy arrays. A solve that does not
+        converge returns its status."""
+    def evaluate(self, tau: Optional[npt.ArrayLike] = None) -> Dict[str, Any]:
+        """Cost and limit violations of the rollout of ``tau`` (default: the
+        ``initial_guess``), no solve; status ``evaluated`` or ``rollout_failed``."""
+    @property
+    def t0(self) -> float: ...
+    @property
+    def np(self) -> int: ...
+    @property
+    def nc(self) -> int: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def x0(self) -> _F64: ...
+    @property
+    def phases(self) -> str:
+        """One character per stage: S (SSP), D (DSP), | (impact + leg switch at its start)."""
 
 def simulate(
     scenario: Scenario,
