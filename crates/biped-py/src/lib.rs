@@ -19,6 +19,10 @@
 //! * [`ocp`] (`biped_nmpc.Ocp`): one tick's OCP exported from a run, its
 //!   JSON instance read and written, solved or evaluated with any backend
 //!   (the report of `cargo xtask solve --json`);
+//! * [`controller`] (`biped_nmpc.BipedController`): the whole walking
+//!   controller behind a robot's interface (link pitches or joint angles
+//!   and contact flags in, joint torques and diagnostics out), the GIL
+//!   released in each call; [`frames`]: the fixed frame ↔ spec labels maps;
 //! * [`functions`]: the angle and torque maps (`q = Rθ`, `T = Rᵀτ`), the
 //!   leg switch, the seed's initial condition;
 //! * [`convert`]: arguments in (the checks that name a bad argument) and
@@ -30,8 +34,10 @@
 //! run under `catch_unwind`, and PyO3 turns any other panic into an
 //! exception).
 
+mod controller;
 mod convert;
 mod errors;
+mod frames;
 mod functions;
 mod model;
 mod ocp;
@@ -40,7 +46,9 @@ mod simulate;
 
 use pyo3::prelude::*;
 
+use controller::PyBipedController;
 use errors::{BipedError, DynamicsError, OcpError, ScenarioError, SimulationError};
+use frames::*;
 use functions::*;
 use model::PyModel;
 use ocp::PyOcp;
@@ -60,6 +68,7 @@ fn biped_nmpc_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyModel>()?;
     m.add_class::<PyScenario>()?;
     m.add_class::<PyOcp>()?;
+    m.add_class::<PyBipedController>()?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(relative_angles, m)?)?;
     m.add_function(wrap_pyfunction!(actuator_to_generalized, m)?)?;
@@ -68,5 +77,11 @@ fn biped_nmpc_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(r_matrix, m)?)?;
     m.add_function(wrap_pyfunction!(t_switch, m)?)?;
     m.add_function(wrap_pyfunction!(seed_initial_state, m)?)?;
+    m.add_function(wrap_pyfunction!(joints_to_links, m)?)?;
+    m.add_function(wrap_pyfunction!(links_to_joints, m)?)?;
+    m.add_function(wrap_pyfunction!(links_to_labels, m)?)?;
+    m.add_function(wrap_pyfunction!(labels_to_links, m)?)?;
+    m.add_function(wrap_pyfunction!(labels_to_torques, m)?)?;
+    m.add_function(wrap_pyfunction!(torques_to_labels, m)?)?;
     Ok(())
 }

@@ -11,6 +11,11 @@ positive when the distal end is ahead; SI units, radians).
 - :func:`simulate`: one closed-loop run (NMPC + observer on the project's
   plant) returning the log (a pandas DataFrame when pandas is installed, else
   a dict of numpy arrays), the events, the summary and the failed ticks.
+- :class:`BipedController`: the whole walking controller (NMPC, observer,
+  saturation, phase machine from the contact flags, leg switch, re-phasing)
+  for any simulator or robot: ``step(t, q, qdot, contacts)`` -> joint
+  torques and diagnostics, in the robot's fixed left/right frame
+  (:func:`links_to_labels` and friends convert to the spec's labels).
 - :class:`Ocp`: one control tick's optimal control problem, exported from a
   run (``cargo xtask ocp``), read/written as JSON (docs/ocp-schema.md) and
   solved with any backend (the report of ``cargo xtask solve --json``).
@@ -30,6 +35,7 @@ import numpy as np
 
 from . import _biped_nmpc as _native
 from ._biped_nmpc import (
+    BipedController,
     BipedError,
     DynamicsError,
     Model,
@@ -41,14 +47,21 @@ from ._biped_nmpc import (
     __version__,
     actuator_to_generalized,
     generalized_to_actuator,
+    joints_to_links,
+    labels_to_links,
+    labels_to_torques,
+    links_to_joints,
+    links_to_labels,
     r_matrix,
     relative_angles,
     seed_initial_state,
     switch_vector,
     t_switch,
+    torques_to_labels,
 )
 
 __all__ = [
+    "BipedController",
     "BipedError",
     "DynamicsError",
     "Model",
@@ -61,18 +74,19 @@ __all__ = [
     "__version__",
     "actuator_to_generalized",
     "generalized_to_actuator",
+    "joints_to_links",
+    "labels_to_links",
+    "labels_to_torques",
+    "links_to_joints",
+    "links_to_labels",
     "r_matrix",
     "relative_angles",
     "seed_initial_state",
     "simulate",
     "switch_vector",
     "t_switch",
+    "torques_to_labels",
 ]
-
-# BipedController -- the state-in/torque-out control law (issue #14, part 1:
-# time, measured joint state of the left/right legs, contact flags in;
-# actuator torques and diagnostics out) -- will be exported here once the
-# lead's Rust controller lands (a #[pyclass] in crates/biped-py/src/lib.rs).
 
 #: Columns of the log (and of log.csv) that are strings.
 _STRING_COLUMNS = ("phase", "status", "kind", "detail")

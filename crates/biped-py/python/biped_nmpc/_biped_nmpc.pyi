@@ -172,6 +172,83 @@ class Ocp:
     def phases(self) -> str:
         """One character per stage: S (SSP), D (DSP), | (impact + leg switch at its start)."""
 
+class BipedController:
+    """The NMPC-NDO walking controller of a scenario behind a robot's interface.
+
+    One ``step`` per sensor sample (period ``sample_period``): the phase
+    machine from the contact flags, the observer, the NMPC tick every
+    ``samples_per_tick`` samples and at each touchdown, the command
+    ``τ = sat(τ_NMPC − R⁻ᵀ T̂d)``. Frame (docs/python.md): every angle a
+    pitch about the robot's left axis, positive when a link's upper end is
+    ahead; ``angles="links"``: ``q = [trunk, left_thigh, left_shank,
+    right_thigh, right_shank]`` link pitches; ``angles="joints"``:
+    ``[trunk, left_hip, left_knee, right_hip, right_knee]`` with
+    ``hip = a_thigh − a_trunk``, ``knee = a_shank − a_thigh``. Torques:
+    ``[left_hip, left_knee, left_ankle, right_hip, right_knee, right_ankle]``
+    [N m], each conjugate to its joint angle (the non-stance ankle 0).
+    Use from the thread that made it; ``step`` holds the GIL.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        *,
+        ndo: Optional[bool] = None,
+        backend: Optional[str] = None,
+        horizon: Optional[Tuple[int, int]] = None,
+        sample_period: Optional[float] = None,
+        angles: str = "links",
+        initial_stance: str = "left",
+        allow_nonfinite: bool = False,
+    ) -> None: ...
+    def step(
+        self,
+        t: float,
+        q: _Vec,
+        qdot: _Vec,
+        contacts: Union[Tuple[bool, bool], Dict[str, bool]],
+        *,
+        applied: Optional[_Vec] = None,
+        phase: Optional[str] = None,
+    ) -> Tuple[_F64, Dict[str, Any]]:
+        """(torques (6), diag): diag has t, step, stance, phase, ticked,
+        status, fallback, iterations, saturated, liftoff_at, solve_time_s,
+        preparation_time_s, tick_time_s, step_time_s, tau, tau_nmpc, td_hat,
+        compensation, theta, thetadot (spec labels) and events."""
+    def reference(self, t: float) -> _F64:
+        """θ_d of the current step at t, in its spec labels [rad]."""
+    def initial_state(self) -> Tuple[_F64, _F64]:
+        """(θ, θ̇) the reference starts from, labels of step 0."""
+    @property
+    def stance(self) -> str: ...
+    @property
+    def step_index(self) -> int: ...
+    @property
+    def phase(self) -> str: ...
+    @property
+    def steps(self) -> int: ...
+    @property
+    def liftoff_at(self) -> float: ...
+    @property
+    def sample_period(self) -> float: ...
+    @property
+    def samples_per_tick(self) -> int: ...
+    @property
+    def observer_feedback(self) -> bool: ...
+
+def joints_to_links(joints: _Vec) -> _F64:
+    """[trunk, left_hip, left_knee, right_hip, right_knee] -> link pitches."""
+def links_to_joints(links: _Vec) -> _F64:
+    """Link pitches -> [trunk, left_hip, left_knee, right_hip, right_knee]."""
+def links_to_labels(links: _Vec, stance: str) -> _F64:
+    """Link pitches -> the spec's θ (convention B) with ``stance`` the stance leg."""
+def labels_to_links(theta: _Vec, stance: str) -> _F64:
+    """The spec's θ -> link pitches."""
+def labels_to_torques(tau: _Vec, stance: str) -> _F64:
+    """The spec's actuator τ -> 6 joint torques (the other ankle 0)."""
+def torques_to_labels(torques: _Vec, stance: str) -> _F64:
+    """6 joint torques -> the spec's τ."""
+
 def simulate(
     scenario: Scenario,
     *,
