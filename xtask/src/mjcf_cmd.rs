@@ -2,6 +2,7 @@
 //!
 //! ```text
 //! cargo xtask mjcf [--scenario FILE] [--out FILE] [--root floating|stance-foot] [--foot-mass KG]
+//!                  [--foot-heel M] [--foot-toe M] [--contact-timeconst S]
 //! ```
 //!
 //! Planar (sagittal x–z plane, every hinge about the y axis), with the
@@ -24,22 +25,26 @@
 //!   `D = Rᵀ M R`, `H + G = Rᵀ qfrc_bias`.
 //!
 //! The project's own plant has point feet; the feet of the floating model
-//! are an addition of this export (`--foot-mass`, [`FOOT_LENGTH`], ...).
+//! are an addition of this export (`--foot-mass`, `--foot-heel`,
+//! `--foot-toe`; defaults [`FOOT_HEEL`], [`FOOT_TOE`], ...). Contacts are
+//! stiff: `solref` time constant `--contact-timeconst`, by default twice the
+//! time step (MuJoCo's smallest stable value; its own default 0.02 s lets
+//! the 30 kg biped sink about 4 mm and tilts a stance foot by 5° under a
+//! 6 N m ankle torque, far from the spec's rigid ground).
 
 use crate::CmdError;
 use biped_model::{BipedModel, LinkParams, ModelParams, Vec5};
 use std::path::PathBuf;
 use walker_sim::Scenario;
 
-/// Foot box length along x [m] (heel to toe).
-pub const FOOT_LENGTH: f64 = 0.20;
+/// Default heel: how far the foot box reaches behind the ankle [m].
+pub const FOOT_HEEL: f64 = 0.07;
+/// Default toe: how far the foot box reaches ahead of the ankle [m].
+pub const FOOT_TOE: f64 = 0.13;
 /// Foot box width along y [m].
 pub const FOOT_WIDTH: f64 = 0.06;
 /// Foot (sole) thickness along z [m]: the ankle sits this high above the floor.
 pub const FOOT_THICKNESS: f64 = 0.01;
-/// Distance from the ankle forward to the centre of the foot box [m]
-/// (heel 0.07 m behind the ankle, toe 0.13 m ahead).
-pub const FOOT_CENTER_X: f64 = 0.03;
 /// Default foot mass [kg] (each).
 pub const FOOT_MASS: f64 = 0.1;
 
@@ -65,6 +70,81 @@ pub struct Args {
     /// Mass of each foot box [kg] (floating root only), > 0.
     #[arg(long, default_value_t = FOOT_MASS, allow_hyphen_values = true)]
     pub foot_mass: f64,
+    /// How far each foot box reaches behind the ankle [m] (floating root), >= 0.
+    #[arg(long, default_value_t = FOOT_HEEL, allow_hyphen_values = true)]
+    pub foot_heel: f64,
+    /// How far each foot box reaches ahead of the ankle [m] (floating root), >= 0.
+    #[arg(long, default_value_t = FOOT_TOE, allow_hyphen_values = true)]
+    pub foot_toe: f64,
+    /// Contact `solref` time constant [s] (default: twice `simulation.dt`).
+    #[arg(long, allow_hyphen_values = true)]
+    pub contact_timeconst: Option<f64>,
+}
+
+/// The feet and contacts of the floating model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Feet {
+    /// Mass of each foot [kg].
+    pub mass: f64,
+    /// Reach behind the ankle [m].
+    pub heel: f64,
+    /// Reach ahead of the ankle [m].
+    pub toe: f64,
+    /// Contact time constant [s]; `None`: twice the time step.
+    pub contact_timeconst: Option<f64>,
+}
+
+impl Default for Feet {
+    fn default() -> Self {
+        Self {
+            mass: FOOT_MASS,
+            heel: FOOT_HEEL,
+            toe: FOOT_TOE,
+            contact_timeconst: None,
+        }
+    }
+}
+
+impl Feet {
+    fn length(&self) -> f64 {
+        self.heel + self.toe
+    }
+
+    /// Ankle to the centre of the box, forward [m].
+    fn center_x(&self) -> f64 {
+        (self.toe - self.heel) / 2.0
+    }
+
+    fn check(&self, root: Root, dt: f64) -> Result<f64, CmdError> {
+        let tc = self.contact_timeconst.unwrap_or(2.0 * dt);
+        if !(tc.is_finite() && tc > 0.0) {
+            return Err(CmdError::usage(format!(
+                "--contact-timeconst: must be a finite number > 0 s, got {tc}"
+            )));
+        }
+        if root == Root::StanceFoot {
+            return Ok(tc);
+        }
+        if !(self.mass.is_finite() && self.mass > 0.0) {
+            return Err(CmdError::usage(format!(
+                "--foot-mass: must be a finite number > 0 (MuJoCo needs a mass on a moving body), got {}",
+                self.mass
+            )));
+        }
+        for (flag, v) in [("--foot-heel", self.heel), ("--foot-toe", self.toe)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(CmdError::usage(format!(
+                    "{flag}: must be a finite length >= 0 m, got {v}"
+                )));
+            }
+        }
+        if !(self.length() > 0.0) {
+            return Err(CmdError::usage(
+                "--foot-heel, --foot-toe: the foot needs a length > 0",
+            ));
+        }
+        Ok(tc)
+    }
 }
 
 /// Shortest representation that parses back to the same f64.
@@ -100,12 +180,13 @@ fn link_geom(name: &str, z: f64, radius: f64, class: &str) -> String {
     )
 }
 
-fn foot_inertial(mass: f64) -> String {
-    let (lx, ly, lz) = (FOOT_LENGTH, FOOT_WIDTH, FOOT_THICKNESS);
+fn foot_inertial(feet: &Feet) -> String {
+    let (lx, ly, lz) = (feet.length(), FOOT_WIDTH, FOOT_THICKNESS);
+    let mass = feet.mass;
     let k = mass / 12.0;
     format!(
         r#"<inertial pos="{}" mass="{}" diaginertia="{}"/>"#,
-        v3(FOOT_CENTER_X, 0.0, -FOOT_THICKNESS / 2.0),
+        v3(feet.center_x(), 0.0, -FOOT_THICKNESS / 2.0),
         n(mass),
         v3(
             k * (ly * ly + lz * lz),
@@ -115,11 +196,11 @@ fn foot_inertial(mass: f64) -> String {
     )
 }
 
-fn foot_geom(name: &str, class: &str) -> String {
+fn foot_geom(name: &str, class: &str, feet: &Feet) -> String {
     format!(
         r#"<geom name="{name}" class="{class}" type="box" pos="{}" size="{}"/>"#,
-        v3(FOOT_CENTER_X, 0.0, -FOOT_THICKNESS / 2.0),
-        v3(FOOT_LENGTH / 2.0, FOOT_WIDTH / 2.0, FOOT_THICKNESS / 2.0)
+        v3(feet.center_x(), 0.0, -FOOT_THICKNESS / 2.0),
+        v3(feet.length() / 2.0, FOOT_WIDTH / 2.0, FOOT_THICKNESS / 2.0)
     )
 }
 
@@ -150,13 +231,9 @@ pub fn mjcf(
     scenario: &Scenario,
     origin: &str,
     root: Root,
-    foot_mass: f64,
+    feet: &Feet,
 ) -> Result<String, CmdError> {
-    if root == Root::Floating && !(foot_mass.is_finite() && foot_mass > 0.0) {
-        return Err(CmdError::usage(format!(
-            "--foot-mass: must be a finite number > 0 (MuJoCo needs a mass on a moving body), got {foot_mass}"
-        )));
-    }
+    let timeconst = feet.check(root, scenario.simulation.dt)?;
     let p: ModelParams = scenario.plant_params();
     for (name, link) in [
         ("shank", &p.shank),
@@ -214,7 +291,7 @@ pub fn mjcf(
         r#"<motor gear="1" ctrllimited="true" forcelimited="true"/>"#,
     );
     w.line(2, r#"<default class="link"><geom contype="0" conaffinity="0" rgba="0.55 0.6 0.7 1"/></default>"#);
-    w.line(2, format!(r#"<default class="foot"><geom contype="2" conaffinity="0" condim="3" friction="{} 0.005 0.0001" rgba="0.3 0.3 0.35 1"/></default>"#, n(mu)));
+    w.line(2, format!(r#"<default class="foot"><geom contype="2" conaffinity="0" condim="3" friction="{} 0.005 0.0001" solref="{} 1" rgba="0.3 0.3 0.35 1"/></default>"#, n(mu), n(timeconst)));
     w.line(1, "</default>");
     w.line(1, "<worldbody>");
     w.line(
@@ -226,8 +303,8 @@ pub fn mjcf(
         Root::Floating => 0.0,
         Root::StanceFoot => -FOOT_THICKNESS,
     };
-    w.line(2, format!(r#"<geom name="floor" type="plane" pos="{}" size="0 0 0.05" contype="0" conaffinity="2" condim="3" friction="{} 0.005 0.0001" rgba="0.8 0.8 0.8 1"/>"#, v3(0.0, 0.0, floor_z),
-        n(mu)));
+    w.line(2, format!(r#"<geom name="floor" type="plane" pos="{}" size="0 0 0.05" contype="0" conaffinity="2" condim="3" friction="{} 0.005 0.0001" solref="{} 1" rgba="0.8 0.8 0.8 1"/>"#, v3(0.0, 0.0, floor_z),
+        n(mu), n(timeconst)));
     let tau = |k: usize| format!("{} {}", n(lim.tau_min[k]), n(lim.tau_max[k]));
     let (th0, v0) = initial_state(scenario, &truth);
     match root {
@@ -235,7 +312,7 @@ pub fn mjcf(
             // qpos = (q0, q1, q2, q3, q4) = R θ: every axis sign below follows
             // from the spec's angle convention (docs/python.md).
             w.line(2, "<!-- the stance foot, welded to the world (drawn only; the spec's point foot is the ankle at the origin) -->");
-            w.line(2, foot_geom("stance_foot", "link"));
+            w.line(2, foot_geom("stance_foot", "link", feet));
             w.line(2, r#"<body name="stance_shank" pos="0 0 0">"#);
             w.line(
                 3,
@@ -372,8 +449,8 @@ pub fn mjcf(
                     ),
                 );
                 w.line(6, format!(r#"<joint name="{leg}_ankle" axis="0 1 0"/>  <!-- foot − shank pitch; foot flat: stance −q0 = −θ1; swing θ5 -->"#));
-                w.line(6, foot_inertial(foot_mass));
-                w.line(6, foot_geom(&format!("{leg}_foot"), "foot"));
+                w.line(6, foot_inertial(feet));
+                w.line(6, foot_geom(&format!("{leg}_foot"), "foot", feet));
                 w.line(
                     6,
                     format!(r#"<site name="{leg}_ankle" pos="0 0 0" size="0.01"/>"#),
@@ -481,7 +558,13 @@ pub fn floating_initial(truth: &BipedModel, th: &Vec5, v: &Vec5) -> ([f64; 9], [
 pub fn run(args: Args) -> Result<(), CmdError> {
     let scenario = crate::walk_cmd::load_scenario(&args.scenario)?;
     let origin = args.scenario.display().to_string();
-    let text = mjcf(&scenario, &origin, args.root, args.foot_mass)?;
+    let feet = Feet {
+        mass: args.foot_mass,
+        heel: args.foot_heel,
+        toe: args.foot_toe,
+        contact_timeconst: args.contact_timeconst,
+    };
+    let text = mjcf(&scenario, &origin, args.root, &feet)?;
     match &args.out {
         Some(path) => {
             if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -502,6 +585,53 @@ pub fn run(args: Args) -> Result<(), CmdError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn mass(m: f64) -> Feet {
+        Feet {
+            mass: m,
+            ..Feet::default()
+        }
+    }
+
+    #[test]
+    fn bad_feet_and_contact_time_constants_are_usage_errors() {
+        let sc = paper();
+        let bad = |f: Feet, flag: &str| {
+            let e = mjcf(&sc, "paper.ron", Root::Floating, &f).unwrap_err();
+            assert!(e.code == 2 && e.msg.contains(flag), "{}", e.msg);
+        };
+        let d = Feet::default();
+        bad(Feet { heel: -0.1, ..d }, "--foot-heel");
+        bad(Feet { toe: f64::NAN, ..d }, "--foot-toe");
+        bad(
+            Feet {
+                heel: 0.0,
+                toe: 0.0,
+                ..d
+            },
+            "--foot-heel, --foot-toe",
+        );
+        bad(
+            Feet {
+                contact_timeconst: Some(0.0),
+                ..d
+            },
+            "--contact-timeconst",
+        );
+        // the default time constant is twice the time step
+        let f = mjcf(&sc, "paper.ron", Root::Floating, &d).unwrap();
+        assert_eq!(f.matches(r#"solref="0.002 1""#).count(), 2);
+        let long = Feet {
+            heel: 0.3,
+            toe: 0.3,
+            ..d
+        };
+        let f = mjcf(&sc, "paper.ron", Root::Floating, &long).unwrap();
+        assert!(
+            f.contains(r#"type="box" pos="0.0 0.0 -0.005" size="0.3 0.03 0.005""#),
+            "{f}"
+        );
+    }
 
     fn paper() -> Scenario {
         let text = std::fs::read_to_string(concat!(
@@ -529,16 +659,16 @@ mod tests {
     #[test]
     fn bad_foot_mass_and_zero_inertia_are_usage_errors_naming_the_field() {
         let sc = paper();
-        let e = mjcf(&sc, "paper.ron", Root::Floating, 0.0).unwrap_err();
+        let e = mjcf(&sc, "paper.ron", Root::Floating, &mass(0.0)).unwrap_err();
         assert_eq!(e.code, 2);
         assert!(e.msg.contains("--foot-mass"), "{}", e.msg);
-        let e = mjcf(&sc, "paper.ron", Root::Floating, f64::NAN).unwrap_err();
+        let e = mjcf(&sc, "paper.ron", Root::Floating, &mass(f64::NAN)).unwrap_err();
         assert!(e.msg.contains("--foot-mass"), "{}", e.msg);
         // the foot mass does not matter with the stance foot welded
-        assert!(mjcf(&sc, "paper.ron", Root::StanceFoot, 0.0).is_ok());
+        assert!(mjcf(&sc, "paper.ron", Root::StanceFoot, &mass(0.0)).is_ok());
         let mut sc0 = sc.clone();
         sc0.model.thigh.inertia = 0.0;
-        let e = mjcf(&sc0, "x.ron", Root::StanceFoot, 0.1).unwrap_err();
+        let e = mjcf(&sc0, "x.ron", Root::StanceFoot, &Feet::default()).unwrap_err();
         assert_eq!(e.code, 2);
         assert!(
             e.msg.contains("x.ron") && e.msg.contains("model.thigh.inertia"),
@@ -569,12 +699,12 @@ mod tests {
     #[test]
     fn the_text_names_every_joint_and_motor() {
         let sc = paper();
-        let f = mjcf(&sc, "paper.ron", Root::Floating, FOOT_MASS).unwrap();
+        let f = mjcf(&sc, "paper.ron", Root::Floating, &Feet::default()).unwrap();
         for j in ["root_x", "root_z", "root_pitch", "left_hip", "right_ankle"] {
             assert!(f.contains(&format!(r#"name="{j}""#)), "{j}");
         }
         assert_eq!(f.matches("<motor name=").count(), 6);
-        let r = mjcf(&sc, "paper.ron", Root::StanceFoot, FOOT_MASS).unwrap();
+        let r = mjcf(&sc, "paper.ron", Root::StanceFoot, &Feet::default()).unwrap();
         assert_eq!(r.matches("<motor name=").count(), 5);
         assert_eq!(r.matches("<joint name=").count(), 5);
         assert!(r.contains(r#"friction="0.8 0.005 0.0001""#));
