@@ -78,3 +78,18 @@ for ticked, name in [(False, "sample (sense + command)"), (True, "sample with an
     q10, q90 = np.percentile(over[ticked], [10, 90])
     print(f"  step(), {name:26s} Rust {r * 1e6:9.2f} us, Python overhead {o * 1e6:6.2f} us "
           f"(10-90 %: {q10 * 1e6:.2f}-{q90 * 1e6:.2f} us; median of {len(over[ticked])} calls)")
+
+# for scale: any call right after a solve pays for cold caches (the solve
+# evicted the interpreter's working set), the binding or not
+ocp = bn.Ocp.load(root / "crates" / "nmpc-core" / "tests" / "fixtures" / "tick_0500_ssp_mid.json")
+after, warm = [], []
+for _ in range(200):
+    ocp.solve("sqp")
+    t0 = time.perf_counter_ns()
+    model.G(theta)
+    after.append(time.perf_counter_ns() - t0)
+    t0 = time.perf_counter_ns()
+    model.G(theta)
+    warm.append(time.perf_counter_ns() - t0)
+print(f"Model.G(theta) right after an Ocp.solve: {statistics.median(after) / 1e3:.2f} us, "
+      f"the call after it {statistics.median(warm) / 1e3:.2f} us (medians of 200)")
