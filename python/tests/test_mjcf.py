@@ -55,19 +55,17 @@ def floating_map(model: bn.Model, theta):
     at the origin, both feet flat (docs/python.md)."""
     t1, t2, t3, t4, t5 = theta
     hip = model.points(theta)["hip"]
-    # every hinge about +y: joint = child pitch − parent pitch, the link
-    # pitches being (θ1, θ2, θ3, −θ4, −θ5) and a flat foot's 0
-    q = np.array([hip[0], hip[1] + FOOT_THICKNESS, t3, t2 - t3, t1 - t2, -t1, -t4 - t3, t4 - t5, t5])
+    q = np.array([hip[0], hip[1] + FOOT_THICKNESS, t3, t3 - t2, t1 - t2, t1, t3 + t4, t4 - t5, -t5])
     A = np.zeros((9, 5))
     A[0:2] = model.hip_jacobian(theta)
     A[2:] = [
         [0, 0, 1, 0, 0],
-        [0, 1, -1, 0, 0],
+        [0, -1, 1, 0, 0],
         [1, -1, 0, 0, 0],
-        [-1, 0, 0, 0, 0],
-        [0, 0, -1, -1, 0],
+        [1, 0, 0, 0, 0],
+        [0, 0, 1, 1, 0],
         [0, 0, 0, 1, -1],
-        [0, 0, 0, 0, 1],
+        [0, 0, 0, 0, -1],
     ]
     return q, A
 

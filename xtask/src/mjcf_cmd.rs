@@ -14,9 +14,6 @@
 //!   and a pitch hinge to the world; both legs hang from the hip (hip, knee,
 //!   ankle hinges) and end in light flat box feet, which alone touch the
 //!   floor. Six motors (hips, knees, ankles of the `left` and `right` leg).
-//!   Every hinge turns about `+y`, so the hinge angles and the motor torques
-//!   are exactly the fixed frame of `biped_control::frames` (the
-//!   `BipedController`'s joint angles and joint torques).
 //! * `stance-foot`: the spec's pinned-foot model. The stance ankle is a hinge
 //!   to the world at the origin, the swing leg ends in a point (a massless
 //!   marker); the five hinges are oriented so that MuJoCo's `qpos` is exactly
@@ -210,15 +207,14 @@ fn union(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
 }
 
 /// Torque ranges of the six physical motors of the floating model: hip, knee,
-/// ankle (the joint torques of `biped_control::frames`). A physical hip is
-/// the stance hip q2 (τ2) or, as swing hip, −q3 (−τ3); a knee is q1 or q4;
-/// the ankle is −q0 (−τ0) when its foot is the stance foot. The ranges
-/// cover both roles so the motor never clips a torque the controller may
-/// command.
+/// ankle. A physical hip is the swing hip q3 (τ3) or, as stance hip, −q2
+/// (−τ2); a knee is q1 or q4; the ankle is q0 when its foot is the stance
+/// foot. The ranges cover both roles so the motor never clips a torque the
+/// controller may command.
 pub fn physical_ranges(tau_min: &[f64; 5], tau_max: &[f64; 5]) -> [(f64, f64); 3] {
-    let hip = union((tau_min[2], tau_max[2]), (-tau_max[3], -tau_min[3]));
+    let hip = union((tau_min[3], tau_max[3]), (-tau_max[2], -tau_min[2]));
     let knee = union((tau_min[1], tau_max[1]), (tau_min[4], tau_max[4]));
-    let ankle = (-tau_max[0], -tau_min[0]);
+    let ankle = (tau_min[0], tau_max[0]);
     [hip, knee, ankle]
 }
 
@@ -422,7 +418,7 @@ pub fn mjcf(
                     3,
                     format!(r#"<body name="{leg}_thigh" pos="{}">"#, v3(0.0, y, 0.0)),
                 );
-                w.line(4, format!(r#"<joint name="{leg}_hip" axis="0 1 0"/>  <!-- thigh − trunk pitch; stance: q2 = θ2 − θ3; swing: −q3 = −θ3 − θ4 -->"#));
+                w.line(4, format!(r#"<joint name="{leg}_hip" axis="0 -1 0"/>  <!-- swing: q3 = θ3 + θ4; stance: −q2 = θ3 − θ2 -->"#));
                 w.line(4, link_inertial(&t, -(t.length - t.com)));
                 w.line(
                     4,
@@ -435,7 +431,7 @@ pub fn mjcf(
                         v3(0.0, 0.0, -t.length)
                     ),
                 );
-                w.line(5, format!(r#"<joint name="{leg}_knee" axis="0 1 0"/>  <!-- shank − thigh pitch; stance: q1 = θ1 − θ2; swing: q4 = θ4 − θ5 -->"#));
+                w.line(5, format!(r#"<joint name="{leg}_knee" axis="0 1 0"/>  <!-- swing: q4 = θ4 − θ5; stance: q1 = θ1 − θ2 -->"#));
                 w.line(5, link_inertial(&s, -(s.length - s.com)));
                 w.line(
                     5,
@@ -448,7 +444,7 @@ pub fn mjcf(
                         v3(0.0, 0.0, -s.length)
                     ),
                 );
-                w.line(6, format!(r#"<joint name="{leg}_ankle" axis="0 1 0"/>  <!-- foot − shank pitch; foot flat: stance −q0 = −θ1; swing θ5 -->"#));
+                w.line(6, format!(r#"<joint name="{leg}_ankle" axis="0 -1 0"/>  <!-- foot flat: stance q0 = θ1; swing −θ5 -->"#));
                 w.line(6, foot_inertial(feet));
                 w.line(6, foot_geom(&format!("{leg}_foot"), "foot", feet));
                 w.line(
@@ -462,7 +458,7 @@ pub fn mjcf(
             w.line(2, "</body>");
             w.line(1, "</worldbody>");
             let ranges = physical_ranges(&lim.tau_min, &lim.tau_max);
-            w.line(1, "<!-- motor ranges cover both roles of a leg (hip: tau2 and -tau3, knee: tau1 and tau4, ankle: -tau0) -->");
+            w.line(1, "<!-- motor ranges cover both roles of a leg (hip: tau3 and -tau2, knee: tau1 and tau4, ankle: tau0) -->");
             w.line(1, "<actuator>");
             for leg in ["left", "right"] {
                 for (j, (lo, hi)) in ["hip", "knee", "ankle"].iter().zip(ranges) {
@@ -529,28 +525,27 @@ fn initial_state(sc: &Scenario, truth: &BipedModel) -> (Vec5, Vec5) {
 pub fn floating_initial(truth: &BipedModel, th: &Vec5, v: &Vec5) -> ([f64; 9], [f64; 9]) {
     let hip = truth.points(th).hip;
     let hipd = truth.hip_jacobian(th) * v;
-    // joint = child pitch − parent pitch; link pitches (θ1, θ2, θ3, −θ4, −θ5)
     let q = [
         hip[0],
         hip[1] + FOOT_THICKNESS,
         th[2],
-        th[1] - th[2],
+        th[2] - th[1],
         th[0] - th[1],
-        -th[0],
-        -th[3] - th[2],
+        th[0],
+        th[2] + th[3],
         th[3] - th[4],
-        th[4],
+        -th[4],
     ];
     let qd = [
         hipd[0],
         hipd[1],
         v[2],
-        v[1] - v[2],
+        v[2] - v[1],
         v[0] - v[1],
-        -v[0],
-        -v[3] - v[2],
+        v[0],
+        v[2] + v[3],
         v[3] - v[4],
-        v[4],
+        -v[4],
     ];
     (q, qd)
 }
@@ -647,13 +642,12 @@ mod tests {
         let lo = [-10.0, -20.0, -30.0, -40.0, -50.0];
         let hi = [11.0, 21.0, 35.0, 41.0, 51.0];
         let [hip, knee, ankle] = physical_ranges(&lo, &hi);
-        // τ2 ∈ [−30, 35] and −τ3 ∈ [−41, 40]
-        assert_eq!(hip, (-41.0, 40.0));
+        assert_eq!(hip, (-40.0, 41.0));
         assert_eq!(knee, (-50.0, 51.0));
-        assert_eq!(ankle, (-11.0, 10.0));
-        // the swing hip range mirrored: −τ3 ∈ [−1, 40]
+        assert_eq!(ankle, (-10.0, 11.0));
+        // the stance hip range mirrored: −τ2 ∈ [−35, 30]
         let [hip, _, _] = physical_ranges(&lo, &[0.0, 0.0, 99.0, 1.0, 0.0]);
-        assert_eq!(hip, (-30.0, 99.0));
+        assert_eq!(hip, (-99.0, 30.0));
     }
 
     #[test]
@@ -683,13 +677,13 @@ mod tests {
         let m = BipedModel::new(sc.plant_params()).unwrap();
         let (th, v) = initial_state(&sc, &m);
         let (q, qd) = floating_initial(&m, &th, &v);
-        // right (swing) leg: hip −q3, knee q4; left (stance): hip q2, knee q1, ankle −q0
+        // right (swing) leg: hip q3, knee q4; left (stance): hip −q2, knee q1, ankle q0
         let rel = biped_model::relative_angles(&th);
-        assert_eq!(q[6], -rel[3]);
+        assert_eq!(q[6], rel[3]);
         assert_eq!(q[7], rel[4]);
-        assert_eq!(q[3], rel[2]);
+        assert_eq!(q[3], -rel[2]);
         assert_eq!(q[4], rel[1]);
-        assert_eq!(q[5], -rel[0]);
+        assert_eq!(q[5], rel[0]);
         assert!((q[1] - FOOT_THICKNESS - m.points(&th).hip[1]).abs() < 1e-15);
         assert_eq!(qd[2], v[2]);
         // the rear ankle (right foot) of the initial DSP posture is on the ground
