@@ -18,9 +18,12 @@
 //!          touchdown: S ← W, step += 1, re-phase, relabel, tick now
 //! ```
 //!
-//! * Double support: both flags set. The rear foot is the leg `W ≠ S`. A
-//!   cleared rear flag is the lift-off (`early` when before the scheduled
-//!   end of the DSP, [`Diagnostics::liftoff_at`]).
+//! * Double support: both flags set. The rear foot is the leg `W ≠ S`. It
+//!   ends at the first sample whose rear flag is cleared (`early` when
+//!   before the scheduled end of the DSP, [`Diagnostics::liftoff_at`]), or
+//!   at the sample after the first one at or past the scheduled end (the
+//!   controller commands the lift-off there, whatever the flag says: a
+//!   foot that drags is the next rule's case).
 //! * Single support: a touchdown is the *rising edge* of the swing foot's
 //!   flag: the flag must have been seen cleared at a sample of this single
 //!   support before it counts. A swing flag still set after the lift-off
@@ -67,264 +70,21 @@
 //! walker-sim passes all three; this keeps its runs identical to the loop
 //! it had before it used this interface.
 
-use crate::frames::{Contact, JointState, JointTorques, Leg};
-use crate::law::{ControlLaw, LawError, LawSettings, SenseError, SensorEvent, TickOutcome};
+mod io;
+
+pub use io::{
+    BuildError, ControllerEvent, ControllerSettings, Diagnostics, ExactTouchdown, Output,
+    PlantFacts, Sample, Sensed,
+};
+
+use crate::frames::{JointState, JointTorques, Leg};
+use crate::law::{ControlLaw, SenseError, SensorEvent, TickOutcome};
 use biped_model::{generalized_to_actuator, BipedModel, Phase, Vec5};
 use ndo::Measurement;
 use nmpc_core::prediction::join;
 use nmpc_core::{SolveStatus, TickInput};
 use std::time::Instant;
-use thiserror::Error;
 use traj_gen::Reference;
-
-/// Settings of a [`BipedController`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct ControllerSettings {
-    /// The control law (NMPC, observer, feedback on/off, control period `T_c`).
-    pub law: LawSettings,
-    /// Sensor sample period `T_s` [s]: one [`BipedController::sense`] per
-    /// sample; the observer integrates over `T_s`; `T_c / T_s` must be a
-    /// whole number.
-    pub sample_period: f64,
-    /// The stance leg of step 0 (legs 1–2 of the reference's first step).
-    pub initial_stance: Leg,
-}
-
-/// A controller that cannot be built.
-#[derive(Debug, Clone, PartialEq, Error)]
-#[non_exhaustive]
-pub enum BuildError {
-    /// The law (its settings or backend).
-    #[error(transparent)]
-    Law(#[from] LawError),
-    /// The sample period.
-    #[error("sample_period: must be finite, > 0 s and divide control_period ({control_period} s), got {sample_period}")]
-    SamplePeriod {
-        /// The sample period given [s].
-        sample_period: f64,
-        /// The law's control period [s].
-        control_period: f64,
-    },
-}
-
-/// The exact touchdown, as an event-locating simulator knows it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ExactTouchdown {
-    /// Impact time [s].
-    pub t: f64,
-    /// World x of the landing foot [m].
-    pub foot_x: f64,
-    /// The state just after the impact (fixed frame).
-    pub joints: JointState,
-}
-
-/// What a simulator knows beyond its sensors (every field optional; see the
-/// module documentation). `PlantFacts::default()` is "sensors only".
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct PlantFacts {
-    /// The torque delivered over the sample period that ends now.
-    pub applied: Option<JointTorques>,
-    /// The contact phase the end of that period was integrated in.
-    pub integrated_phase: Option<Phase>,
-    /// The touchdown located inside that period.
-    pub touchdown: Option<ExactTouchdown>,
-}
-
-/// One sensor sample.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sample {
-    /// Time [s].
-    pub t: f64,
-    /// Measured joint state (fixed frame).
-    pub joints: JointState,
-    /// Which feet touch the ground.
-    pub contact: Contact,
-    /// What an exact simulator adds.
-    pub facts: PlantFacts,
-}
-
-impl Sample {
-    /// A sample with sensors only.
-    pub fn new(t: f64, joints: JointState, contact: Contact) -> Self {
-        Self {
-            t,
-            joints,
-            contact,
-            facts: PlantFacts::default(),
-        }
-    }
-}
-
-/// Something the controller noticed or did.
-#[derive(Debug, Clone, PartialEq)]
-#[non_exhaustive]
-pub enum ControllerEvent {
-    /// The swing foot of `leg` landed and became the stance leg; `step` is
-    /// the step that ended.
-    Touchdown {
-        /// Time (exact when the simulator gave it, else the sample's) [s].
-        t: f64,
-        /// The landing leg.
-        leg: Leg,
-        /// The step that ended.
-        step: usize,
-    },
-    /// The rear foot of `leg` left the ground.
-    Liftoff {
-        /// Sample time [s].
-        t: f64,
-        /// The leg that lifted.
-        leg: Leg,
-        /// Before the scheduled end of the double support.
-        early: bool,
-    },
-    /// The reference of `step` was re-planned to start at `t`.
-    Rephase {
-        /// Touchdown time [s].
-        t: f64,
-        /// The step that starts.
-        step: usize,
-    },
-    /// The re-planning failed: the reference's schedule is stale from here
-    /// on (a plant should end the run).
-    RephaseFailed {
-        /// Touchdown time [s].
-        t: f64,
-        /// The step that starts.
-        step: usize,
-        /// Why.
-        error: String,
-    },
-    /// A non-finite measured value: the observer kept its state (and, at a
-    /// tick, the last NMPC torque is held).
-    BadMeasurement {
-        /// Sample time [s].
-        t: f64,
-        /// The first bad value, named (`angles.left_thigh = NaN`).
-        detail: String,
-    },
-    /// The observer failed (its own error); its estimate is held.
-    ObserverFailed {
-        /// Sample time [s].
-        t: f64,
-        /// Why.
-        error: String,
-    },
-    /// Contact flags that contradict the phase machine, ignored.
-    ContactIgnored {
-        /// Sample time [s].
-        t: f64,
-        /// The foot.
-        leg: Leg,
-        /// What was seen.
-        reason: &'static str,
-    },
-}
-
-impl ControllerEvent {
-    /// Lower-case name of the kind (`"touchdown"`, `"rephase_failed"`, …).
-    pub fn kind(&self) -> &'static str {
-        match self {
-            Self::Touchdown { .. } => "touchdown",
-            Self::Liftoff { .. } => "liftoff",
-            Self::Rephase { .. } => "rephase",
-            Self::RephaseFailed { .. } => "rephase_failed",
-            Self::BadMeasurement { .. } => "bad_measurement",
-            Self::ObserverFailed { .. } => "observer_failed",
-            Self::ContactIgnored { .. } => "contact_ignored",
-        }
-    }
-}
-
-impl std::fmt::Display for ControllerEvent {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Touchdown { t, leg, step } => {
-                write!(f, "t = {t:.6} s: {leg} foot touched down, step {step} ended")
-            }
-            Self::Liftoff { t, leg, early } => {
-                let how = if *early { "early" } else { "scheduled" };
-                write!(f, "t = {t:.6} s: {leg} foot lifted off ({how})")
-            }
-            Self::Rephase { t, step } => write!(f, "t = {t:.6} s: step {step} re-phased"),
-            Self::RephaseFailed { t, step, error } => {
-                write!(f, "t = {t:.6} s: re-phasing step {step} failed: {error}")
-            }
-            Self::BadMeasurement { t, detail } => {
-                write!(f, "t = {t:.6} s: bad measurement {detail}")
-            }
-            Self::ObserverFailed { t, error } => write!(f, "t = {t:.6} s: observer: {error}"),
-            Self::ContactIgnored { t, leg, reason } => {
-                write!(f, "t = {t:.6} s: {leg} contact flag ignored: {reason}")
-            }
-        }
-    }
-}
-
-/// What [`BipedController::sense`] did with a sample.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Sensed {
-    /// Events, in order.
-    pub events: Vec<ControllerEvent>,
-    /// A control tick is due now (the first sample, `n` samples after the
-    /// last tick, or a touchdown).
-    pub tick_due: bool,
-    /// The legs switched at this sample.
-    pub touchdown: bool,
-    /// Wall time of the observer's work [s].
-    pub observer_time_s: f64,
-}
-
-/// The controller's state and last solve, as reported with every command.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Diagnostics {
-    /// Time of the last sample [s].
-    pub t: f64,
-    /// Step index (touchdowns so far).
-    pub step: usize,
-    /// The stance leg.
-    pub stance: Leg,
-    /// The contact phase at the last sample.
-    pub phase: Phase,
-    /// Scheduled end of the double support of this step [s] (+∞ after the
-    /// last step); a plant that lifts the rear foot on command uses it.
-    pub liftoff_at: f64,
-    /// Status of the last tick's solve.
-    pub status: SolveStatus,
-    /// The last tick applied a fallback torque.
-    pub fallback: bool,
-    /// Solve time of the last tick [s] (the solver's report; 0 without one).
-    pub solve_time_s: f64,
-    /// Wall time of the preparation made at the last tick for the next [s].
-    pub preparation_time_s: f64,
-    /// Wall time of the last [`BipedController::tick`] call [s].
-    pub tick_time_s: f64,
-    /// `τ_NMPC` of the last tick, spec labels [N m].
-    pub tau_nmpc: Vec5,
-    /// Observer estimate `T̂_d`, generalized, spec labels [N m].
-    pub td_hat: Vec5,
-    /// The compensation `R⁻ᵀ T̂_d` in the fixed frame (subtracted from
-    /// `τ_NMPC` when the feedback is on) [N m].
-    pub compensation: JointTorques,
-}
-
-/// The torque to apply, with the diagnostics.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Output {
-    /// Actuator torques, fixed frame [N m].
-    pub torques: JointTorques,
-    /// The same torques as the spec's actuator vector `τ` (labels) [N m].
-    pub tau: Vec5,
-    /// At least one actuator is saturated.
-    pub saturated: bool,
-    /// State and last solve.
-    pub diagnostics: Diagnostics,
-    /// Events of this call ([`BipedController::step`]; empty from
-    /// [`BipedController::command`]).
-    pub events: Vec<ControllerEvent>,
-    /// The tick this call ran ([`BipedController::step`] only).
-    pub tick: Option<TickOutcome>,
-}
 
 /// Touchdown rule: the phase machine's state.
 #[derive(Debug, Clone, Copy)]
@@ -421,11 +181,30 @@ impl BipedController {
     /// The sample's work: the phase machine, the observer over the period
     /// that ends now, and at a touchdown the leg switch (stance, observer,
     /// and at the next tick the NMPC iterate) and the re-phasing of the
-    /// reference. Never fails: what it cannot use is an event.
+    /// reference. Never fails: what it cannot use is an event — a
+    /// non-finite value (the observer holds its estimate; the tick holds the
+    /// last NMPC torque), or a time that is not finite or not after the last
+    /// sample's (the whole sample is dropped: no phase change, no tick).
     pub fn sense(&mut self, sample: &Sample) -> Sensed {
         let mut ev = Vec::new();
         let t0 = Instant::now();
         let (tick_due, touchdown) = match self.last {
+            _ if !sample.t.is_finite() => {
+                let detail = format!("t = {}", sample.t);
+                ev.push(ControllerEvent::BadMeasurement {
+                    t: sample.t,
+                    detail,
+                });
+                (false, false)
+            }
+            Some((t_prev, _)) if sample.t <= t_prev => {
+                let detail = format!("t = {}: not after the last sample's t = {t_prev}", sample.t);
+                ev.push(ControllerEvent::BadMeasurement {
+                    t: sample.t,
+                    detail,
+                });
+                (false, false)
+            }
             None => (self.start(sample, &mut ev), false),
             Some((t_prev, _)) => self.advance(sample, t_prev, &mut ev),
         };
@@ -564,7 +343,10 @@ impl BipedController {
             }
             (false, rear) => {
                 let (leg, reason) = if rear {
-                    (m.stance.other(), "only the non-stance foot is down at the start")
+                    (
+                        m.stance.other(),
+                        "only the non-stance foot is down at the start",
+                    )
                 } else {
                     (m.stance, "no foot is down at the start")
                 };
@@ -601,16 +383,19 @@ impl BipedController {
     ) -> (bool, bool) {
         self.since_tick += 1;
         let t = sample.t;
+        // the double support ends with the period after the sample at or
+        // past the scheduled lift-off (the controller commands it there)
+        let scheduled = self.machine.phase == Phase::Dsp && t_prev >= self.liftoff_at() - 1e-9;
         // the phase over (t_prev, t]: the simulator's, else the previous
-        // sample's with single support from the scheduled lift-off on
+        // sample's, single support from the scheduled lift-off on
         let integrated = sample.facts.integrated_phase.unwrap_or(
-            if self.machine.phase == Phase::Dsp && t_prev < self.liftoff_at() - 1e-9 {
+            if self.machine.phase == Phase::Dsp && !scheduled {
                 Phase::Dsp
             } else {
                 Phase::Ssp
             },
         );
-        if self.contact_flags(sample, ev) {
+        if self.contact_flags(sample, scheduled, ev) {
             self.leg_switch(sample, ev);
             return (true, true);
         }
@@ -628,8 +413,14 @@ impl BipedController {
         (self.since_tick >= self.samples_per_tick, false)
     }
 
-    /// Update the phase machine from the flags; true at a touchdown.
-    fn contact_flags(&mut self, sample: &Sample, ev: &mut Vec<ControllerEvent>) -> bool {
+    /// Update the phase machine from the flags (`scheduled`: the double
+    /// support has reached its scheduled end); true at a touchdown.
+    fn contact_flags(
+        &mut self,
+        sample: &Sample,
+        scheduled: bool,
+        ev: &mut Vec<ControllerEvent>,
+    ) -> bool {
         let (t, c) = (sample.t, sample.contact);
         let liftoff_at = self.liftoff_at();
         let m = &mut self.machine;
@@ -645,15 +436,14 @@ impl BipedController {
         m.stance_off = stance_off;
         match m.phase {
             Phase::Dsp => {
-                if !c.of(other) {
-                    let early = t < liftoff_at - 1e-9;
+                if scheduled || !c.of(other) {
                     ev.push(ControllerEvent::Liftoff {
                         t,
                         leg: other,
-                        early,
+                        early: t < liftoff_at - 1e-9,
                     });
                     m.phase = Phase::Ssp;
-                    m.swing_seen_off = true;
+                    m.swing_seen_off = !c.of(other);
                 }
                 false
             }
