@@ -28,16 +28,16 @@ def test_frame_conversions_are_exact_and_follow_the_spec():
             assert (a[4], a[3]) == ((-theta[4], -theta[3]) if stance == "left" else (theta[0], theta[1]))
         j = bn.links_to_joints(a)
         np.testing.assert_allclose(bn.joints_to_links(j), a, rtol=0, atol=1e-15)
-        assert j[1] == a[1] - a[0] and j[2] == a[2] - a[1]  # hip, knee
+        assert j[1] == a[0] - a[1] and j[2] == a[2] - a[1]  # hip (flexion +), knee
         tau = RNG.uniform(-50, 50, 5)
         for stance in ("left", "right"):
             tq = bn.labels_to_torques(tau, stance)
             np.testing.assert_array_equal(bn.torques_to_labels(tq, stance), tau)
             st = 0 if stance == "left" else 3
             sw = 3 - st
-            # ankle_S = −τ0, knee_S = τ1, hip_S = τ2, hip_W = −τ3, knee_W = τ4, ankle_W = 0
-            assert list(tq[st:st + 3]) == [tau[2], tau[1], -tau[0]]
-            assert list(tq[sw:sw + 3]) == [-tau[3], tau[4], 0.0]
+            # ankle_S = τ0, knee_S = τ1, hip_S = −τ2, hip_W = τ3, knee_W = τ4, ankle_W = 0
+            assert list(tq[st:st + 3]) == [-tau[2], tau[1], tau[0]]
+            assert list(tq[sw:sw + 3]) == [tau[3], tau[4], 0.0]
 
 
 def test_torques_in_the_frame_do_the_spec_work():
@@ -48,9 +48,9 @@ def test_torques_in_the_frame_do_the_spec_work():
         for stance in ("left", "right"):
             rates = bn.links_to_joints(bn.labels_to_links(thetadot, stance))
             tq = bn.labels_to_torques(tau, stance)
-            # foot flat on the ground: ankle rate = −a_shank rate
+            # foot flat on the ground: ankle rate = a_shank rate
             a = bn.labels_to_links(thetadot, stance)
-            joint_rates = [rates[1], rates[2], -a[2], rates[3], rates[4], -a[4]]
+            joint_rates = [rates[1], rates[2], a[2], rates[3], rates[4], a[4]]
             assert np.dot(tq, joint_rates) == pytest.approx(tau @ (R @ thetadot), rel=1e-12)
 
 

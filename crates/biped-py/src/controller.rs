@@ -16,8 +16,8 @@
 //! when due, the command) runs with the GIL held for now (see `step`).
 
 use biped_control::{
-    BipedController, Contact, ControllerEvent, ControllerSettings, JointAngles, JointState,
-    JointTorques, LawSettings, Leg, LinkAngles, Output, PlantFacts, Sample,
+    BipedController, Contact, ControllerEvent, JointAngles, JointState, JointTorques, Leg,
+    LinkAngles, Output, PlantFacts, Sample,
 };
 use biped_model::{BipedModel, Phase, Vec5};
 use numpy::PyArray1;
@@ -120,10 +120,11 @@ fn contact_arg(obj: &Bound<'_, PyAny>) -> PyResult<Contact> {
     Ok(Contact { left, right })
 }
 
-/// The controller of a scenario as walker-sim builds its law: nominal model,
-/// the reference gait from the initial state with its rates projected onto
-/// the rear-foot constraint (plant model, spec Section 14), the scenario's
-/// NMPC, observer and periods.
+/// The controller of a scenario as walker-sim builds it (`controller_for`):
+/// nominal model, the reference gait from the initial state with its rates
+/// projected onto the rear-foot constraint (plant model, spec Section 14),
+/// `controller_settings` (NMPC, observer, periods); the sample period and
+/// the first stance leg may differ here.
 fn build(
     sc: &Scenario,
     sample_period: Option<f64>,
@@ -137,17 +138,13 @@ fn build(
     let mut init = sc.initial_state;
     init.thetadot = std::array::from_fn(|k| v0[k]);
     let reference = traj_gen::Reference::new(&nominal, &sc.gait, &init).map_err(|e| setup(&e))?;
-    let ts = sample_period.unwrap_or_else(|| sc.sensor_period());
-    let settings = ControllerSettings {
-        law: LawSettings {
-            nmpc: sc.controller.clone(),
-            observer: sc.observer.settings,
-            observer_feedback: sc.observer.enabled,
-            control_period: sc.simulation.control_period,
-        },
-        sample_period: ts,
-        initial_stance,
-    };
+    // walker-sim's settings of the scenario's controller (as `controller_for`),
+    // with this call's sample period and first stance leg
+    let mut settings = walker_sim::controller_settings(sc);
+    if let Some(ts) = sample_period {
+        settings.sample_period = ts;
+    }
+    settings.initial_stance = initial_stance;
     BipedController::new(nominal, &settings, reference).map_err(|e| match e {
         biped_control::BuildError::SamplePeriod { .. } => {
             PyValueError::new_err(format!("sample_period: {e}"))
@@ -164,7 +161,7 @@ fn build(
 /// ``q``, ``qdot``: link pitches ``[trunk, left_thigh, left_shank,
 /// right_thigh, right_shank]`` [rad, rad/s] (``angles="links"``), or the
 /// trunk pitch and joint angles ``[trunk, left_hip, left_knee, right_hip,
-/// right_knee]`` (``angles="joints"``; ``hip = a_thigh − a_trunk``,
+/// right_knee]`` (``angles="joints"``; ``hip = a_trunk − a_thigh``,
 /// ``knee = a_shank − a_thigh``). ``contacts``: ``(left_down,
 /// right_down)``. Returns ``(torques, diag)`` with ``torques`` =
 /// ``[left_hip, left_knee, left_ankle, right_hip, right_knee,

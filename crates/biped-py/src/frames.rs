@@ -4,9 +4,9 @@
 //! ```text
 //! link pitches a = [trunk, left_thigh, left_shank, right_thigh, right_shank]
 //! joint angles   = [trunk, left_hip, left_knee, right_hip, right_knee],
-//!                  hip = a_thigh − a_trunk, knee = a_shank − a_thigh
+//!                  hip = a_trunk − a_thigh, knee = a_shank − a_thigh (flexion +)
 //! θ = ( a_shank,S, a_thigh,S, a_trunk, −a_thigh,W, −a_shank,W )          stance leg S
-//! τ = ( −τ_ankle,S, τ_knee,S, τ_hip,S, −τ_hip,W, τ_knee,W ),  τ_ankle,W = 0
+//! τ = ( τ_ankle,S, τ_knee,S, −τ_hip,S, τ_hip,W, τ_knee,W ),  τ_ankle,W = 0
 //! ```
 
 use biped_control::{JointAngles, JointTorques, LinkAngles};

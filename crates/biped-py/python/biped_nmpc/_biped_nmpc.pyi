@@ -183,7 +183,8 @@ class BipedController:
     ahead; ``angles="links"``: ``q = [trunk, left_thigh, left_shank,
     right_thigh, right_shank]`` link pitches; ``angles="joints"``:
     ``[trunk, left_hip, left_knee, right_hip, right_knee]`` with
-    ``hip = a_thigh − a_trunk``, ``knee = a_shank − a_thigh``. Torques:
+    ``hip = a_trunk − a_thigh``, ``knee = a_shank − a_thigh`` (positive in
+    flexion: the hinge angles of the floating MJCF). Torques:
     ``[left_hip, left_knee, left_ankle, right_hip, right_knee, right_ankle]``
     [N m], each conjugate to its joint angle (the non-stance ankle 0).
     Use from the thread that made it; ``step`` holds the GIL.
