@@ -9,7 +9,8 @@ MuJoCo integrates the floating biped of `cargo xtask mjcf --scenario F
 ankles; flat box feet) at the scenario's 1 kHz; the controller samples every
 MuJoCo step and solves its NMPC every 10 samples (100 Hz) and at each
 touchdown. What goes in: the trunk pitch and the hinge angles and rates
-(the MJCF's hinges are the controller's joint angles, every axis +y) and
+(the MJCF's hinges are the controller's joint angles, positive in
+flexion: hip and ankle axes −y, knee +y) and
 the contact flags of the two feet from MuJoCo's contact list. What comes
 out: the six joint torques, applied as the motor controls; the point-foot
 controller leaves the non-stance ankle at zero torque, so the swing foot is
@@ -98,6 +99,7 @@ class MujocoBiped:
         # `arm_height` above the floor (walker-sim's touchdown_arm_height):
         # a scuff right after the lift-off is not a touchdown
         self.arm_height = arm_height
+        self.flat_height = 0.005
         self.armed = [False, False]
         mujoco.mj_resetDataKeyframe(self.m, self.d, self.m.key("initial").id)
         mujoco.mj_forward(self.m, self.d)
@@ -110,9 +112,11 @@ class MujocoBiped:
         return q, qd
 
     def foot_pitch(self, leg: str):
-        """World pitch of a foot and its rate (0: flat)."""
-        names = ["root_pitch", f"{leg}_hip", f"{leg}_knee", f"{leg}_ankle"]
-        return (sum(self.d.qpos[self.qadr[n]] for n in names), sum(self.d.qvel[self.vadr[n]] for n in names))
+        """World pitch of a foot and its rate (0: flat): a_foot = a_trunk − hip + knee − ankle
+        (hip and ankle hinges about −y, the knee about +y)."""
+        signs = {"root_pitch": 1.0, f"{leg}_hip": -1.0, f"{leg}_knee": 1.0, f"{leg}_ankle": -1.0}
+        return (sum(s * self.d.qpos[self.qadr[n]] for n, s in signs.items()),
+                sum(s * self.d.qvel[self.vadr[n]] for n, s in signs.items()))
 
     def raw_contacts(self):
         """(left, right): a foot-floor contact whose normal force exceeds `contact_force` [N] now."""
@@ -137,7 +141,9 @@ class MujocoBiped:
         while a foot rolls; the controller counts every rising edge of a
         swing foot as a touchdown); a lifted non-stance foot counts as down
         again only once it has risen `arm_height` (a scuff right after the
-        lift-off is not a touchdown). Both start down: the keyframe has both
+        lift-off is not a touchdown) and when its ankle is back within 5 mm
+        of its standing height (a heel or toe grazing the floor in the swing
+        is not a landing). Both start down: the keyframe has both
         feet on the floor, where MuJoCo finds no contact until they sink."""
         raw = self.raw_contacts()
         for i, r in enumerate(raw):
@@ -145,7 +151,11 @@ class MujocoBiped:
             lifted = not self.down[i]
             if lifted and self.d.site(f"{LEGS[i]}_ankle").xpos[2] > FOOT_THICKNESS + self.arm_height:
                 self.armed[i] = True
-            if r and (not lifted or self.armed[i] or LEGS[i] == stance):
+            # a landing counts once the sole is on the floor (the ankle within
+            # `flat_height` of its standing height), not when a heel or toe
+            # of the long foot grazes it
+            low = self.d.site(f"{LEGS[i]}_ankle").xpos[2] < FOOT_THICKNESS + self.flat_height
+            if r and (not lifted or (self.armed[i] and low) or LEGS[i] == stance):
                 self.down[i] = True
             elif not r and self.off_count[i] >= self.release and self.down[i]:
                 self.down[i] = False
