@@ -124,3 +124,28 @@ def test_bad_instances_and_arguments_raise_naming_the_field(tmp_path):
         bn.Ocp.from_scenario(sc, t=math.nan)
     with pytest.raises(ValueError, match=r"horizon: .*\(3, 5\)"):
         bn.Ocp.from_scenario(sc, t=0.1, horizon=(3, 5))
+
+
+def test_the_gil_is_released_while_exporting(tmp_path):
+    import threading
+    import time
+
+    sc = bn.Scenario.load(short_scenario(tmp_path, steps=2))
+    ticks, stop = 0, threading.Event()
+
+    def count():
+        nonlocal ticks
+        while not stop.is_set():
+            ticks += 1
+            time.sleep(0.001)
+
+    th = threading.Thread(target=count)
+    th.start()
+    t0 = time.perf_counter()
+    ocp = bn.Ocp.from_scenario(sc, t=1.5)  # 150 closed-loop ticks
+    dt = time.perf_counter() - t0
+    stop.set()
+    th.join()
+    assert ocp.t0 >= 1.5
+    # held, the other thread could not count during the run at all
+    assert dt > 0.1 and ticks > 0.2 * dt / 0.001, f"{ticks} counts in {dt:.2f} s"
