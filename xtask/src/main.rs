@@ -5,6 +5,7 @@
 
 #![allow(missing_docs)]
 
+mod atlas;
 mod mjcf_cmd;
 mod model_cmd;
 mod ocp_cmd;
@@ -44,6 +45,10 @@ enum Cmd {
     Sweep(sweep_cmd::Args),
     /// Join the outputs of sweep shards.
     SweepMerge(sweep_cmd::MergeArgs),
+    /// Robustness atlas: closed-loop runs over scenario fields, with and without the observer.
+    Atlas(atlas::Args),
+    /// Join the outputs of atlas shards.
+    AtlasMerge(atlas::MergeArgs),
     /// Write the biped of a scenario as a MuJoCo model (MJCF).
     Mjcf(mjcf_cmd::Args),
     /// Run the whole test suite (adds the NLopt backend when CMake is available).
@@ -93,6 +98,8 @@ fn main() -> ExitCode {
         Cmd::Ocp(a) => ocp_cmd::run(a),
         Cmd::Solve(a) => solve_cmd::run(a),
         Cmd::Mjcf(a) => mjcf_cmd::run(a),
+        Cmd::Atlas(a) => atlas::run(a),
+        Cmd::AtlasMerge(a) => atlas::merge(a),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,

@@ -189,6 +189,50 @@ pub fn parse_shard(s: &str) -> Result<Shard, String> {
     Ok(Shard { k, n })
 }
 
+/// The shard of a Slurm job array task, from `SLURM_ARRAY_TASK_ID`,
+/// `_COUNT`, `_MIN` (default 0) and `_STEP` (default 1), as read by `get`;
+/// `None` outside an array job.
+pub fn shard_from_env(get: impl Fn(&str) -> Option<String>) -> Result<Option<Shard>, String> {
+    let Some(id) = get("SLURM_ARRAY_TASK_ID") else {
+        return Ok(None);
+    };
+    let num = |name: &str, default: Option<usize>| -> Result<usize, String> {
+        match get(name) {
+            Some(v) => v
+                .trim()
+                .parse()
+                .map_err(|_| format!("{name}=`{v}` is not a whole number")),
+            None => default.ok_or_else(|| format!("SLURM_ARRAY_TASK_ID is set but {name} is not")),
+        }
+    };
+    let id: usize = id
+        .trim()
+        .parse()
+        .map_err(|_| format!("SLURM_ARRAY_TASK_ID=`{id}` is not a whole number"))?;
+    let n = num("SLURM_ARRAY_TASK_COUNT", None)?;
+    let min = num("SLURM_ARRAY_TASK_MIN", Some(0))?;
+    let step = num("SLURM_ARRAY_TASK_STEP", Some(1))?.max(1);
+    if id < min || (id - min) % step != 0 || (id - min) / step >= n {
+        return Err(format!(
+            "SLURM_ARRAY_TASK_ID={id} is not one of the {n} tasks from {min} in steps of {step}"
+        ));
+    }
+    let k = (id - min) / step + 1;
+    Ok(Some(Shard { k, n }))
+}
+
+/// `--shard` when given, else the Slurm job array's task (see [`shard_from_env`]).
+pub fn effective_shard(flag: Option<Shard>) -> Result<Option<Shard>, CmdError> {
+    if flag.is_some() {
+        return Ok(flag);
+    }
+    let s = shard_from_env(|k| std::env::var(k).ok()).map_err(CmdError::usage)?;
+    if let Some(s) = s {
+        eprintln!("shard {s} from the Slurm job array (SLURM_ARRAY_TASK_ID)");
+    }
+    Ok(s)
+}
+
 impl Row {
     /// The row of a combination that has not run (yet): status `error`, no figures.
     fn not_run(c: &Combo) -> Self {
@@ -483,7 +527,8 @@ pub fn run(args: Args) -> Result<(), CmdError> {
         }
     }
     let total = combos.len();
-    if let Some(Shard { k, n }) = args.shard {
+    let shard = effective_shard(args.shard)?;
+    if let Some(Shard { k, n }) = shard {
         combos.retain(|c| c.index % n == k - 1);
     }
     let pool = rayon::ThreadPoolBuilder::new()
@@ -524,7 +569,7 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     let file = SweepFile {
         schema: "biped-nmpc/sweep/1".into(),
         meta: meta_json(),
-        shard: args.shard.map(|s| s.to_string()),
+        shard: shard.map(|s| s.to_string()),
         total_combinations: total,
         rows,
     };
@@ -648,6 +693,41 @@ mod tests {
                 text.contains(flag) && text.contains(needle),
                 "{args:?}: {text}"
             );
+        }
+    }
+
+    #[test]
+    fn slurm_array_tasks_map_onto_shards_one_each() {
+        let env = |vars: &[(&str, &str)]| {
+            let v: Vec<(String, String)> =
+                vars.iter().map(|(a, b)| (a.to_string(), b.to_string())).collect();
+            move |k: &str| v.iter().find(|(a, _)| a == k).map(|(_, b)| b.clone())
+        };
+        assert_eq!(shard_from_env(env(&[])), Ok(None));
+        // --array=0-3: ids 0..3 are shards 1/4..4/4
+        for id in 0..4 {
+            let ids = id.to_string();
+            let got = shard_from_env(env(&[
+                ("SLURM_ARRAY_TASK_ID", &ids),
+                ("SLURM_ARRAY_TASK_COUNT", "4"),
+            ]));
+            assert_eq!(got, Ok(Some(Shard { k: id + 1, n: 4 })));
+        }
+        // --array=1-7:2 (1, 3, 5, 7)
+        let got = shard_from_env(env(&[
+            ("SLURM_ARRAY_TASK_ID", "5"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+            ("SLURM_ARRAY_TASK_STEP", "2"),
+        ]));
+        assert_eq!(got, Ok(Some(Shard { k: 3, n: 4 })));
+        for bad in [
+            vec![("SLURM_ARRAY_TASK_ID", "2")],
+            vec![("SLURM_ARRAY_TASK_ID", "x"), ("SLURM_ARRAY_TASK_COUNT", "4")],
+            vec![("SLURM_ARRAY_TASK_ID", "4"), ("SLURM_ARRAY_TASK_COUNT", "4")],
+        ] {
+            let e = shard_from_env(env(&bad)).unwrap_err();
+            assert!(e.contains("SLURM_ARRAY_TASK"), "{e}");
         }
     }
 

@@ -18,6 +18,10 @@ pub struct Args {
     /// Override the observer feedback.
     #[arg(long, value_enum)]
     pub ndo: Option<OnOff>,
+    /// Set a numeric scenario field before the run, by its dotted path
+    /// (repeatable): `--set plant.pushes[0].force[0]=120 --set gait.steps=4`.
+    #[arg(long = "set", value_name = "FIELD=VALUE", value_parser = crate::atlas::fields::parse_set)]
+    pub set: Vec<crate::atlas::fields::FieldSet>,
     /// Output folder.
     #[arg(long, default_value = "out/walk")]
     pub out: PathBuf,
@@ -177,7 +181,12 @@ pub fn run(args: Args) -> Result<(), CmdError> {
         bar.finish_and_clear();
         Ok(result)
     }
-    let scenario = load_scenario(&args.scenario)?;
+    let mut scenario = load_scenario(&args.scenario)?;
+    if !args.set.is_empty() {
+        let origin = format!("{} with --set", args.scenario.display());
+        scenario = crate::atlas::fields::apply(&scenario, &args.set, &origin)
+            .map_err(|e| CmdError::usage(format!("--set: {e}")))?;
+    }
     let mut opts = RunOptions::default();
     if let Some(b) = args.backend {
         // keep the scenario's settings when it already uses that backend

@@ -1,0 +1,354 @@
+//! `cargo xtask atlas --spec atlas/NAME.ron`: a robustness atlas, the closed
+//! loop over a grid or a sampled design of scenario fields, with and without
+//! the observer, per backend and horizon; `atlas-merge` joins shards (from
+//! `--shard K/N` or a Slurm job array).
+//!
+//! Outputs in the out folder: `atlas.csv` (one row per run, appended as each
+//! run ends, rewritten in index order at the end), `atlas.json` (the spec,
+//! the base scenario, the design points and the metadata) and `atlas.html`
+//! (docs/atlas.md). A run that panics or exceeds the spec's wall-clock limit
+//! is a row with status `error`; `--resume` skips the runs already in the CSV.
+
+mod design;
+pub mod fields;
+mod html;
+mod spec;
+mod table;
+
+use crate::sweep_cmd::{effective_shard, parse_shard, Shard};
+use crate::CmdError;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use spec::{Resolved, Run};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use table::Row;
+use walker_sim::{RunOptions, Simulation};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Atlas spec (RON), e.g. atlas/push.ron.
+    #[arg(long)]
+    spec: PathBuf,
+    /// Output folder [default: out/atlas/NAME].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Skip the runs already in OUT/atlas.csv (after a kill or a time-out).
+    #[arg(long)]
+    resume: bool,
+    /// Run only the K-th of N slices of the runs (`K/N`, 1-based); inside a
+    /// Slurm job array the slice comes from SLURM_ARRAY_TASK_ID / _COUNT.
+    #[arg(long, value_name = "K/N", value_parser = parse_shard)]
+    shard: Option<Shard>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Allow more than the maximum number of runs (spec::MAX_RUNS).
+    #[arg(long)]
+    force: bool,
+    /// Only check the spec and print the number of runs.
+    #[arg(long)]
+    dry_run: bool,
+    /// No progress bar and no line per run.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(clap::Args)]
+pub struct MergeArgs {
+    /// Shard output folders (each with atlas.json and atlas.csv).
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Output folder of the merged atlas.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// atlas.json.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct AtlasFile {
+    schema: String,
+    spec: spec::Spec,
+    spec_digest: String,
+    /// The base scenario as loaded (RON).
+    base_scenario_ron: String,
+    /// Values of each design point, one per axis.
+    points: Vec<Vec<f64>>,
+    total_runs: usize,
+    shard: Option<String>,
+    rows: usize,
+    meta: serde_json::Value,
+}
+
+const SCHEMA: &str = "biped-nmpc/atlas/1";
+
+/// Unwinds a run past its wall-clock limit (`resume_unwind`: no panic message).
+struct TimeLimit(f64);
+
+fn blank_row(res: &Resolved, run: &Run) -> Row {
+    Row {
+        index: run.index,
+        point: run.point,
+        values: res.points[run.point].clone(),
+        backend: run.backend.to_string(),
+        ndo: run.ndo,
+        np: run.horizon.np,
+        nc: run.horizon.nc,
+        status: "error".into(),
+        fall_cause: String::new(),
+        steps: 0,
+        rms_deg: f64::NAN,
+        max_deg: f64::NAN,
+        peak_torque_nm: f64::NAN,
+        contact_violations: 0,
+        tick_p50_ms: f64::NAN,
+        tick_max_ms: f64::NAN,
+        wall_s: 0.0,
+        note: String::new(),
+    }
+}
+
+/// The closed loop of one run, as `walk` would run it.
+fn simulate(
+    res: &Resolved,
+    run: &Run,
+    t0: std::time::Instant,
+) -> Result<walker_sim::Summary, String> {
+    let sc = res.scenario(run.point, run.horizon)?;
+    // as `walk --backend`: the scenario's settings when it already uses that one
+    let same = sc.controller.solver.name() == run.backend.name();
+    let opts = RunOptions {
+        backend: if same { None } else { Some(run.backend.settings()) },
+        ndo: Some(run.ndo),
+        horizon: None,
+    };
+    let sim = Simulation::new(&sc, &opts).map_err(|e| e.to_string())?;
+    let limit = res.spec.time_limit_s;
+    let r = sim.run(|t, _| {
+        if t0.elapsed().as_secs_f64() > limit {
+            std::panic::resume_unwind(Box::new(TimeLimit(t)));
+        }
+    });
+    Ok(r.summary)
+}
+
+fn run_one(res: &Resolved, run: &Run) -> Row {
+    let t0 = std::time::Instant::now();
+    let mut row = blank_row(res, run);
+    let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| simulate(res, run, t0)));
+    match out {
+        Ok(Ok(s)) => {
+            row.status = s.status.to_string();
+            row.fall_cause = s.fall_reason.clone().or(s.cause.clone()).unwrap_or_default();
+            row.steps = s.steps_completed;
+            row.rms_deg = s.rms_tracking_error_deg_all;
+            row.max_deg = s.max_tracking_error_deg;
+            row.peak_torque_nm = s.peak_torque_nm.iter().copied().fold(0.0, f64::max);
+            row.contact_violations = s.contact_violations;
+            row.tick_p50_ms = s.tick_time_ms.p50;
+            row.tick_max_ms = s.tick_time_ms.max;
+        }
+        Ok(Err(msg)) => row.note = msg,
+        Err(p) => {
+            row.note = if let Some(TimeLimit(t)) = p.downcast_ref::<TimeLimit>() {
+                format!(
+                    "time limit of {} s exceeded at t = {t:.3} s",
+                    res.spec.time_limit_s
+                )
+            } else if let Some(s) = p.downcast_ref::<&str>() {
+                format!("panic: {s}")
+            } else if let Some(s) = p.downcast_ref::<String>() {
+                format!("panic: {s}")
+            } else {
+                "panic".into()
+            }
+        }
+    }
+    row.wall_s = t0.elapsed().as_secs_f64();
+    row
+}
+
+fn atlas_file(res: &Resolved, shard: Option<Shard>, rows: usize, meta: serde_json::Value) -> AtlasFile {
+    AtlasFile {
+        schema: SCHEMA.into(),
+        spec: res.spec.clone(),
+        spec_digest: spec::digest(&res.spec),
+        base_scenario_ron: res.base.to_ron(),
+        points: res.points.clone(),
+        total_runs: res.runs.len(),
+        shard: shard.map(|s| s.to_string()),
+        rows,
+        meta,
+    }
+}
+
+fn write_json(dir: &Path, f: &AtlasFile) -> std::io::Result<()> {
+    let text = serde_json::to_string_pretty(f).map_err(std::io::Error::other)? + "\n";
+    std::fs::write(dir.join("atlas.json"), text)
+}
+
+/// atlas.csv (sorted), atlas.json and atlas.html.
+fn write_outputs(dir: &Path, res: &Resolved, rows: &[Row], f: &AtlasFile) -> Result<(), CmdError> {
+    let io = |e: std::io::Error| CmdError::failed(format!("writing {}: {e}", dir.display()));
+    table::write_all(&dir.join("atlas.csv"), &res.axis_names(), rows).map_err(io)?;
+    write_json(dir, f).map_err(io)?;
+    std::fs::write(dir.join("atlas.html"), html::page(res, rows)).map_err(io)?;
+    Ok(())
+}
+
+fn meta() -> serde_json::Value {
+    serde_json::to_value(crate::output::RunMeta::collect(0.0)).unwrap_or_default()
+}
+
+fn progress(n: usize, quiet: bool) -> indicatif::ProgressBar {
+    let bar = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(n as u64)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("[{bar:40}] {pos}/{len} runs ({elapsed}, eta {eta})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("#>-"),
+    );
+    bar
+}
+
+pub fn run(args: Args) -> Result<(), CmdError> {
+    let spec = spec::read(&args.spec)?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("out/atlas").join(&spec.name));
+    let res = Resolved::new(spec, args.force)?;
+    let shard = effective_shard(args.shard)?;
+    let mine: Vec<&Run> = res
+        .runs
+        .iter()
+        .filter(|r| shard.is_none_or(|s| r.index % s.n == s.k - 1))
+        .collect();
+    if args.dry_run {
+        println!(
+            "atlas `{}`: {} design points, {} runs{}; spec checked",
+            res.spec.name,
+            res.points.len(),
+            res.runs.len(),
+            shard.map_or(String::new(), |s| format!(", {} in shard {s}", mine.len()))
+        );
+        return Ok(());
+    }
+    std::fs::create_dir_all(&out)
+        .map_err(|e| CmdError::failed(format!("cannot create {}: {e}", out.display())))?;
+    let csv_path = out.join("atlas.csv");
+    let axes = res.axis_names();
+    let mut done: Vec<Row> = Vec::new();
+    if args.resume {
+        done = table::read(&csv_path, &axes).map_err(CmdError::usage)?;
+        done.retain(|r| mine.iter().any(|m| m.index == r.index));
+    } else {
+        let _ = std::fs::remove_file(&csv_path);
+    }
+    let todo: Vec<&Run> = mine
+        .iter()
+        .copied()
+        .filter(|r| done.binary_search_by_key(&r.index, |d| d.index).is_err())
+        .collect();
+    write_json(&out, &atlas_file(&res, shard, done.len(), meta()))
+        .map_err(|e| CmdError::failed(format!("writing {}: {e}", out.display())))?;
+    let writer = Mutex::new(
+        table::open_append(&csv_path, &axes)
+            .map_err(|e| CmdError::failed(format!("{}: {e}", csv_path.display())))?,
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| CmdError::failed(format!("thread pool: {e}")))?;
+    eprintln!(
+        "atlas `{}`: {} runs to do ({} of {} in this {}, {} already in {}) on {} threads",
+        res.spec.name,
+        todo.len(),
+        mine.len(),
+        res.runs.len(),
+        shard.map_or("atlas".to_string(), |s| format!("shard {s}")),
+        done.len(),
+        csv_path.display(),
+        pool.current_num_threads()
+    );
+    let bar = progress(todo.len(), args.quiet);
+    let new: Vec<Row> = pool.install(|| {
+        todo.par_iter()
+            .map(|run| {
+                let row = run_one(&res, run);
+                if let Ok(mut w) = writer.lock() {
+                    if let Err(e) = table::append(&mut w, &row) {
+                        bar.println(format!("warning: {}: {e}", csv_path.display()));
+                    }
+                }
+                bar.inc(1);
+                row
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    drop(writer);
+    let mut rows = done;
+    rows.extend(new);
+    rows.sort_by_key(|r| r.index);
+    let file = atlas_file(&res, shard, rows.len(), meta());
+    write_outputs(&out, &res, &rows, &file)?;
+    print!("{}", html::text_summary(&res, &rows));
+    println!("outputs: {}", out.display());
+    Ok(())
+}
+
+pub fn merge(args: MergeArgs) -> Result<(), CmdError> {
+    let mut rows: Vec<Row> = Vec::new();
+    let mut first: Option<AtlasFile> = None;
+    for d in &args.dirs {
+        let p = d.join("atlas.json");
+        let text = std::fs::read_to_string(&p)
+            .map_err(|e| CmdError::usage(format!("cannot read {}: {e}", p.display())))?;
+        let f: AtlasFile = serde_json::from_str(&text)
+            .map_err(|e| CmdError::usage(format!("{}: not an atlas.json: {e}", p.display())))?;
+        if let Some(a) = &first {
+            if a.spec_digest != f.spec_digest {
+                return Err(CmdError::usage(format!(
+                    "{}: a shard of another atlas (spec digest {} vs {})",
+                    p.display(),
+                    f.spec_digest,
+                    a.spec_digest
+                )));
+            }
+        }
+        let axes: Vec<String> = f.spec.axes.iter().map(|a| a.path.clone()).collect();
+        rows.extend(table::read(&d.join("atlas.csv"), &axes).map_err(CmdError::usage)?);
+        first.get_or_insert(f);
+    }
+    let first = first.ok_or_else(|| CmdError::usage("no shard folder given"))?;
+    rows.sort_by_key(|r| r.index);
+    rows.dedup_by_key(|r| r.index);
+    let res = Resolved::new(first.spec.clone(), true)?;
+    if res.points != first.points {
+        return Err(CmdError::usage(format!(
+            "the spec's scenario {} resolves to other design points than the shards'",
+            res.spec.scenario
+        )));
+    }
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| CmdError::failed(format!("cannot create {}: {e}", args.out.display())))?;
+    let file = atlas_file(&res, None, rows.len(), first.meta.clone());
+    write_outputs(&args.out, &res, &rows, &file)?;
+    let missing = res.runs.len() - rows.len();
+    println!(
+        "merged {} rows of {} runs into {}",
+        rows.len(),
+        res.runs.len(),
+        args.out.display()
+    );
+    if missing > 0 {
+        return Err(CmdError::failed(format!(
+            "{missing} runs are missing: run their shards again with --resume, then merge"
+        )));
+    }
+    Ok(())
+}

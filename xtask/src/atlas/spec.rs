@@ -1,0 +1,453 @@
+//! Atlas specs (`atlas/NAME.ron`): a base scenario, fixed overrides, axes
+//! (scenario field paths with listed values, linear or log ranges, or the
+//! ranges of a sampled design) and the comparison dimensions (observer,
+//! backend, horizon); resolved into the numbered list of runs, every one
+//! checked against the scenario before anything runs.
+
+use super::design;
+use super::fields::{self, FieldSet};
+use crate::walk_cmd::{load_scenario, parse_horizon, Backend, Horizon};
+use clap::ValueEnum;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use walker_sim::Scenario;
+
+/// Most runs an atlas may have without `--force`.
+pub const MAX_RUNS: usize = 5000;
+
+/// An atlas spec as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename = "Atlas", deny_unknown_fields)]
+pub struct Spec {
+    /// Short name (the title of atlas.html).
+    pub name: String,
+    /// What the atlas shows.
+    #[serde(default)]
+    pub description: String,
+    /// Base scenario file (relative to the working folder).
+    pub scenario: String,
+    /// Overrides applied to every run before the axes (e.g. `gait.steps`).
+    #[serde(default)]
+    pub fixed: Vec<Fixed>,
+    /// The axes.
+    pub axes: Vec<Axis>,
+    /// How the axes are combined (default: the full grid).
+    #[serde(default)]
+    pub design: Design,
+    /// Observer feedback values compared (default on and off).
+    #[serde(default = "both")]
+    pub ndo: Vec<bool>,
+    /// Backends compared, by their `--backend` names (default riccati-rti).
+    #[serde(default = "rti")]
+    pub backends: Vec<String>,
+    /// Horizons `NPxNC` compared (default: the scenario's).
+    #[serde(default)]
+    pub horizons: Vec<String>,
+    /// Wall-clock limit of one run [s]: past it the run is a row with status
+    /// `error` (default 120).
+    #[serde(default = "limit")]
+    pub time_limit_s: f64,
+}
+
+fn both() -> Vec<bool> {
+    vec![true, false]
+}
+fn rti() -> Vec<String> {
+    vec!["riccati-rti".into()]
+}
+fn limit() -> f64 {
+    120.0
+}
+
+/// A fixed override.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fixed {
+    pub path: String,
+    pub value: f64,
+}
+
+/// One axis: a scenario field and its values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Axis {
+    /// Dotted field path (`plant.pushes[0].force[0]`).
+    pub path: String,
+    /// Its values.
+    pub values: Values,
+    /// The values are fractions of step k of the nominal schedule (from its
+    /// start, the touchdown that began it, to its planned touchdown): the
+    /// field gets `start_k + value · (touchdown_k − start_k)` [s]. For push
+    /// onsets (`plant.pushes[i].start`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub of_step: Option<usize>,
+}
+
+/// The values of an axis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Values {
+    /// These values (grid).
+    List(Vec<f64>),
+    /// `count` values evenly from `from` to `to` (grid).
+    Linear { from: f64, to: f64, count: usize },
+    /// `count` values evenly in log from `from` to `to` (> 0) (grid).
+    Log { from: f64, to: f64, count: usize },
+    /// Uniform between the bounds (sampled designs).
+    Range { from: f64, to: f64 },
+    /// Uniform in log between the bounds (> 0) (sampled designs).
+    LogRange { from: f64, to: f64 },
+}
+
+/// How the axes are combined.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub enum Design {
+    /// Every combination of the listed values.
+    #[default]
+    Grid,
+    /// `samples` points of a Latin hypercube with this seed.
+    LatinHypercube { samples: usize, seed: u64 },
+    /// The first `samples` points of a Sobol sequence, digitally shifted by
+    /// this seed (0: unshifted).
+    Sobol { samples: usize, seed: u64 },
+}
+
+/// One run of the atlas.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Run {
+    /// Position in the full (unsharded) list.
+    pub index: usize,
+    /// Design point.
+    pub point: usize,
+    pub backend: Backend,
+    pub horizon: Horizon,
+    pub ndo: bool,
+}
+
+/// A spec with its runs, checked.
+#[derive(Debug, Clone)]
+pub struct Resolved {
+    pub spec: Spec,
+    /// The base scenario as loaded.
+    pub base: Scenario,
+    /// The values of each design point, one per axis.
+    pub points: Vec<Vec<f64>>,
+    pub horizons: Vec<Horizon>,
+    /// Every run, in index order.
+    pub runs: Vec<Run>,
+}
+
+fn usage(msg: String) -> crate::CmdError {
+    crate::CmdError::usage(msg)
+}
+
+fn linspace(a: f64, b: f64, n: usize) -> Vec<f64> {
+    if n == 1 {
+        return vec![a];
+    }
+    (0..n)
+        .map(|i| a + (b - a) * i as f64 / (n - 1) as f64)
+        .collect()
+}
+
+impl Axis {
+    /// The values of a grid axis.
+    fn grid_values(&self) -> Result<Vec<f64>, String> {
+        let p = &self.path;
+        let v = match &self.values {
+            Values::List(v) => v.clone(),
+            &Values::Linear { from, to, count } => linspace(from, to, count),
+            &Values::Log { from, to, count } => {
+                if !(from > 0.0 && to > 0.0) {
+                    return Err(format!("axis `{p}`: Log needs from and to > 0"));
+                }
+                linspace(from.ln(), to.ln(), count)
+                    .into_iter()
+                    .map(f64::exp)
+                    .collect()
+            }
+            Values::Range { .. } | Values::LogRange { .. } => {
+                return Err(format!(
+                    "axis `{p}`: Range/LogRange are for sampled designs; a Grid needs List, Linear or Log"
+                ))
+            }
+        };
+        if v.is_empty() {
+            return Err(format!("axis `{p}`: empty (no values)"));
+        }
+        if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+            return Err(format!("axis `{p}`: value {x} is not finite"));
+        }
+        Ok(v)
+    }
+
+    /// Map a unit coordinate onto a sampled axis.
+    fn sample(&self, u: f64) -> Result<f64, String> {
+        let p = &self.path;
+        match self.values {
+            Values::Range { from, to } if from.is_finite() && to.is_finite() => {
+                Ok(from + (to - from) * u)
+            }
+            Values::LogRange { from, to } if from > 0.0 && to > 0.0 && to.is_finite() => {
+                Ok((from.ln() + (to.ln() - from.ln()) * u).exp())
+            }
+            Values::Range { .. } | Values::LogRange { .. } => {
+                Err(format!("axis `{p}`: bounds must be finite (and > 0 for LogRange)"))
+            }
+            _ => Err(format!(
+                "axis `{p}`: a sampled design needs Range or LogRange values"
+            )),
+        }
+    }
+}
+
+/// Read a spec file.
+pub fn read(path: &Path) -> Result<Spec, crate::CmdError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| usage(format!("cannot read atlas spec {}: {e}", path.display())))?;
+    ron::from_str(&text).map_err(|e| usage(format!("{}: {e}", path.display())))
+}
+
+fn design_points(spec: &Spec) -> Result<Vec<Vec<f64>>, String> {
+    let d = spec.axes.len();
+    let unit = match spec.design {
+        Design::Grid => {
+            let vals = spec
+                .axes
+                .iter()
+                .map(Axis::grid_values)
+                .collect::<Result<Vec<_>, _>>()?;
+            return Ok(design::grid(&vals));
+        }
+        Design::LatinHypercube { samples, seed } => {
+            if samples == 0 {
+                return Err("design: LatinHypercube needs samples >= 1".into());
+            }
+            design::latin_hypercube(samples, d, seed)
+        }
+        Design::Sobol { samples, seed } => {
+            if samples == 0 {
+                return Err("design: Sobol needs samples >= 1".into());
+            }
+            if d > design::SOBOL_MAX_DIM {
+                return Err(format!(
+                    "design: Sobol has direction numbers for at most {} axes, the spec has {d}",
+                    design::SOBOL_MAX_DIM
+                ));
+            }
+            design::sobol(samples, d, seed)
+        }
+    };
+    unit.iter()
+        .map(|u| spec.axes.iter().zip(u).map(|(a, &x)| a.sample(x)).collect())
+        .collect()
+}
+
+impl Resolved {
+    /// Check a spec and list its runs. Errors name the axis or field.
+    pub fn new(spec: Spec, force: bool) -> Result<Self, crate::CmdError> {
+        let base = load_scenario(Path::new(&spec.scenario))
+            .map_err(|e| usage(format!("spec `scenario`: {}", e.msg)))?;
+        if spec.axes.is_empty() {
+            return Err(usage("spec `axes`: no axis".into()));
+        }
+        for (i, a) in spec.axes.iter().enumerate() {
+            if spec.axes[..i].iter().any(|b| b.path == a.path) {
+                return Err(usage(format!("spec `axes`: `{}` appears twice", a.path)));
+            }
+            if let Some(f) = spec.fixed.iter().find(|f| f.path == a.path) {
+                return Err(usage(format!("`{}` is both an axis and fixed", f.path)));
+            }
+        }
+        if spec.ndo.is_empty() || spec.backends.is_empty() {
+            return Err(usage("spec `ndo` and `backends` need at least one value".into()));
+        }
+        if !(spec.time_limit_s.is_finite() && spec.time_limit_s > 0.0) {
+            return Err(usage("spec `time_limit_s` must be > 0".into()));
+        }
+        let backends = spec
+            .backends
+            .iter()
+            .map(|b| {
+                Backend::from_str(b, false).map_err(|_| {
+                    usage(format!(
+                        "spec `backends`: unknown backend `{b}` (sqp, sqp-rti, riccati, riccati-rti, slsqp)"
+                    ))
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut horizons = spec
+            .horizons
+            .iter()
+            .map(|h| parse_horizon(h).map_err(|e| usage(format!("spec `horizons`: `{h}`: {e}"))))
+            .collect::<Result<Vec<_>, _>>()?;
+        if horizons.is_empty() {
+            let h = base.controller.horizon;
+            horizons.push(Horizon { np: h.np, nc: h.nc });
+        }
+        let points = design_points(&spec).map_err(usage)?;
+        let per_point = backends.len() * horizons.len() * spec.ndo.len();
+        let total = points.len() * per_point;
+        if total > MAX_RUNS && !force {
+            return Err(usage(format!(
+                "the atlas has {total} runs, more than {MAX_RUNS}: pass --force to run it"
+            )));
+        }
+        let mut runs = Vec::with_capacity(total);
+        for p in 0..points.len() {
+            for &backend in &backends {
+                for &horizon in &horizons {
+                    for &ndo in &spec.ndo {
+                        runs.push(Run {
+                            index: runs.len(),
+                            point: p,
+                            backend,
+                            horizon,
+                            ndo,
+                        });
+                    }
+                }
+            }
+        }
+        let r = Self {
+            spec,
+            base,
+            points,
+            horizons,
+            runs,
+        };
+        r.check_all()?;
+        Ok(r)
+    }
+
+    /// Every (point, horizon) against the scenario, before any run.
+    fn check_all(&self) -> Result<(), crate::CmdError> {
+        let pairs: Vec<(usize, Horizon)> = (0..self.points.len())
+            .flat_map(|p| self.horizons.iter().map(move |&h| (p, h)))
+            .collect();
+        pairs
+            .par_iter()
+            .try_for_each(|&(p, h)| self.scenario(p, h).map(|_| ()))
+            .map_err(usage)
+    }
+
+    /// The overrides of a run: fixed, axes (step fractions resolved), horizon.
+    pub fn sets(&self, point: usize, h: Horizon) -> Result<Vec<FieldSet>, String> {
+        let mut sets: Vec<FieldSet> = self
+            .spec
+            .fixed
+            .iter()
+            .map(|f| FieldSet {
+                path: f.path.clone(),
+                value: f.value,
+            })
+            .collect();
+        sets.push(FieldSet {
+            path: "controller.horizon.np".into(),
+            value: h.np as f64,
+        });
+        sets.push(FieldSet {
+            path: "controller.horizon.nc".into(),
+            value: h.nc as f64,
+        });
+        let vals = &self.points[point];
+        let plain = self.spec.axes.iter().zip(vals).filter(|(a, _)| a.of_step.is_none());
+        sets.extend(plain.map(|(a, &v)| FieldSet {
+            path: a.path.clone(),
+            value: v,
+        }));
+        let phased: Vec<(&Axis, f64)> = self
+            .spec
+            .axes
+            .iter()
+            .zip(vals.iter().copied())
+            .filter(|(a, _)| a.of_step.is_some())
+            .collect();
+        if !phased.is_empty() {
+            let sc = fields::apply(&self.base, &sets, &self.spec.scenario)?;
+            let model = biped_model::BipedModel::new(sc.model).map_err(|e| e.to_string())?;
+            let reference = traj_gen::Reference::new(&model, &sc.gait, &sc.initial_state)
+                .map_err(|e| e.to_string())?;
+            for (a, v) in phased {
+                let k = a.of_step.unwrap_or(0);
+                let st = reference.steps().get(k).ok_or_else(|| {
+                    format!(
+                        "axis `{}`: of_step {k}, but the gait has {} steps",
+                        a.path,
+                        reference.steps().len()
+                    )
+                })?;
+                sets.push(FieldSet {
+                    path: a.path.clone(),
+                    value: st.start + v * (st.touchdown - st.start),
+                });
+            }
+        }
+        Ok(sets)
+    }
+
+    /// The scenario of a design point at a horizon, validated; the error names
+    /// the point and the field.
+    pub fn scenario(&self, point: usize, h: Horizon) -> Result<Scenario, String> {
+        let at = || {
+            let vals: Vec<String> = self
+                .spec
+                .axes
+                .iter()
+                .zip(&self.points[point])
+                .map(|(a, v)| format!("{} = {v}", a.path))
+                .collect();
+            format!("design point {point} ({}, {}x{})", vals.join(", "), h.np, h.nc)
+        };
+        self.sets(point, h)
+            .and_then(|s| fields::apply(&self.base, &s, &self.spec.scenario))
+            .map_err(|e| format!("{}: {e}", at()))
+    }
+
+    /// The `cargo xtask walk` command that repeats a run.
+    pub fn walk_command(&self, run: &Run) -> String {
+        let mut s = format!(
+            "cargo xtask walk --scenario {} --backend {} --ndo {}",
+            shell_word(&self.spec.scenario),
+            run.backend,
+            if run.ndo { "on" } else { "off" }
+        );
+        if let Ok(sets) = self.sets(run.point, run.horizon) {
+            for f in sets {
+                s.push_str(" --set ");
+                s.push_str(&shell_word(&format!("{}={:?}", f.path, f.value)));
+            }
+        }
+        s.push_str(&format!(" --out out/atlas-run-{}", run.index));
+        s
+    }
+
+    /// Column names of the axes in atlas.csv (the field paths).
+    pub fn axis_names(&self) -> Vec<String> {
+        self.spec.axes.iter().map(|a| a.path.clone()).collect()
+    }
+}
+
+/// A word for a POSIX shell: quoted when it has characters the shell reads.
+pub fn shell_word(s: &str) -> String {
+    if !s.is_empty()
+        && s
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c))
+    {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
+}
+
+/// FNV-1a 64 of the spec's canonical JSON: shards of one atlas agree on it.
+pub fn digest(spec: &Spec) -> String {
+    let text = serde_json::to_string(spec).unwrap_or_default();
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
