@@ -73,7 +73,8 @@ fn slot<'a>(root: &'a mut Value, path: &str) -> Result<&'a mut Value, String> {
         if !obj.contains_key(&key) {
             let known: Vec<&str> = obj.keys().map(String::as_str).collect();
             return Err(format!(
-                "unknown field `{path}`: {here} has no `{key}` (it has: {})",
+                "unknown field `{path}`: {here} has no `{key}` (it has: {}; an optional section \
+                 such as `sensors` is not set in the base scenario until it is written there)",
                 known.join(", ")
             ));
         }

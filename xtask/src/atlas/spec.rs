@@ -415,7 +415,7 @@ impl Resolved {
         if let Ok(sets) = self.sets(run.point, run.horizon) {
             for f in sets {
                 s.push_str(" --set ");
-                s.push_str(&shell_word(&format!("{}={:?}", f.path, f.value)));
+                s.push_str(&shell_word(&format!("{}={}", f.path, f.value)));
             }
         }
         s.push_str(&format!(" --out out/atlas-run-{}", run.index));

@@ -1,0 +1,64 @@
+//! Helpers of the atlas tests: small specs and atlas.csv without its timing
+//! columns.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+/// Columns that measure time (differ between machines and runs).
+pub const TIMING: [&str; 3] = ["tick_p50_ms", "tick_max_ms", "wall_s"];
+
+/// A fresh temporary folder for one test.
+pub fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("biped-atlas-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+/// A small atlas: 1-step walks of paper.ron, 2 × 2 grid, NDO on/off,
+/// riccati-rti 10x5: 8 runs.
+pub fn tiny_spec(extra: &str) -> String {
+    format!(
+        r#"Atlas(
+    name: "tiny",
+    scenario: "{}",
+    fixed: [(path: "gait.steps", value: 1)],
+    axes: [
+        (path: "plant.mismatch.trunk_mass", values: List([1.0, 1.3])),
+        (path: "plant.friction.coulomb", values: Linear(from: 0.0, to: 5.0, count: 2)),
+    ],
+    backends: ["riccati-rti"],
+    horizons: ["10x5"],
+    {extra}
+)"#,
+        root().join("scenarios/paper.ron").display()
+    )
+}
+
+/// Write `text` as DIR/NAME and return the path.
+pub fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// atlas.csv as records, the timing columns removed (header first).
+pub fn csv_without_timing(dir: &Path) -> Vec<Vec<String>> {
+    let mut r = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .from_path(dir.join("atlas.csv"))
+        .unwrap();
+    let recs: Vec<csv::StringRecord> = r.records().map(Result::unwrap).collect();
+    let keep: Vec<usize> = (0..recs[0].len())
+        .filter(|&i| !TIMING.contains(&&recs[0][i]))
+        .collect();
+    assert_eq!(keep.len() + TIMING.len(), recs[0].len(), "timing columns present");
+    recs.iter()
+        .map(|rec| keep.iter().map(|&i| rec[i].to_string()).collect())
+        .collect()
+}
