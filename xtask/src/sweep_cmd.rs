@@ -699,8 +699,10 @@ mod tests {
     #[test]
     fn slurm_array_tasks_map_onto_shards_one_each() {
         let env = |vars: &[(&str, &str)]| {
-            let v: Vec<(String, String)> =
-                vars.iter().map(|(a, b)| (a.to_string(), b.to_string())).collect();
+            let v: Vec<(String, String)> = vars
+                .iter()
+                .map(|(a, b)| (a.to_string(), b.to_string()))
+                .collect();
             move |k: &str| v.iter().find(|(a, _)| a == k).map(|(_, b)| b.clone())
         };
         assert_eq!(shard_from_env(env(&[])), Ok(None));
@@ -723,8 +725,14 @@ mod tests {
         assert_eq!(got, Ok(Some(Shard { k: 3, n: 4 })));
         for bad in [
             vec![("SLURM_ARRAY_TASK_ID", "2")],
-            vec![("SLURM_ARRAY_TASK_ID", "x"), ("SLURM_ARRAY_TASK_COUNT", "4")],
-            vec![("SLURM_ARRAY_TASK_ID", "4"), ("SLURM_ARRAY_TASK_COUNT", "4")],
+            vec![
+                ("SLURM_ARRAY_TASK_ID", "x"),
+                ("SLURM_ARRAY_TASK_COUNT", "4"),
+            ],
+            vec![
+                ("SLURM_ARRAY_TASK_ID", "4"),
+                ("SLURM_ARRAY_TASK_COUNT", "4"),
+            ],
         ] {
             let e = shard_from_env(env(&bad)).unwrap_err();
             assert!(e.contains("SLURM_ARRAY_TASK"), "{e}");

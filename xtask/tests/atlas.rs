@@ -28,7 +28,14 @@ fn ok(o: &Output) {
 }
 
 fn atlas(spec: &Path, out: &Path, more: &[&str]) -> Output {
-    let mut a = vec!["atlas", "--spec", spec.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"];
+    let mut a = vec![
+        "atlas",
+        "--spec",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ];
     a.extend_from_slice(more);
     xtask(&a, &root())
 }
@@ -73,7 +80,10 @@ fn bad_specs_are_refused_before_any_run_naming_the_field() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "case {i}: {err}");
         assert!(err.contains(needle), "case {i}: `{needle}` not in: {err}");
-        assert!(!out.exists(), "case {i}: nothing may be written before the checks pass");
+        assert!(
+            !out.exists(),
+            "case {i}: nothing may be written before the checks pass"
+        );
     }
     let _ = std::fs::remove_dir_all(&d);
 }
@@ -94,14 +104,24 @@ fn killed_atlas_resumes_without_losing_or_duplicating_rows_and_shards_merge() {
     // a kill: the CSV has its header, 3 complete rows (out of order) and a cut one
     let text = std::fs::read_to_string(full.join("atlas.csv")).unwrap();
     let lines: Vec<&str> = text.lines().collect();
-    let killed = format!("{}\n{}\n{}\n{}\n{}", lines[0], lines[5], lines[2], lines[7], &lines[3][..lines[3].len() / 2]);
+    let killed = format!(
+        "{}\n{}\n{}\n{}\n{}",
+        lines[0],
+        lines[5],
+        lines[2],
+        lines[7],
+        &lines[3][..lines[3].len() / 2]
+    );
     let part = d.join("part");
     std::fs::create_dir_all(&part).unwrap();
     std::fs::write(part.join("atlas.csv"), killed).unwrap();
     let o = atlas(&spec, &part, &["--resume"]);
     ok(&o);
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("5 runs to do") && err.contains("3 already in"), "{err}");
+    assert!(
+        err.contains("5 runs to do") && err.contains("3 already in"),
+        "{err}"
+    );
     assert_eq!(csv_without_timing(&part), reference);
     // the rows that were kept keep their timing (they were not run again)
     let kept = std::fs::read_to_string(part.join("atlas.csv")).unwrap();
@@ -127,7 +147,15 @@ fn killed_atlas_resumes_without_losing_or_duplicating_rows_and_shards_merge() {
     ok(&xtask(&args, &root()));
     assert_eq!(csv_without_timing(&merged), reference);
     // a missing shard is an error after writing what there is
-    let o = xtask(&["atlas-merge", "--out", d.join("m2").to_str().unwrap(), &dirs[0]], &root());
+    let o = xtask(
+        &[
+            "atlas-merge",
+            "--out",
+            d.join("m2").to_str().unwrap(),
+            &dirs[0],
+        ],
+        &root(),
+    );
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("5 runs are missing"));
     let _ = std::fs::remove_dir_all(&d);
@@ -145,7 +173,11 @@ fn a_run_past_the_time_limit_is_an_error_row_and_the_atlas_goes_on() {
     let note = rows[0].iter().position(|h| h == "note").unwrap();
     for r in &rows[1..] {
         assert_eq!(r[status], "error");
-        assert!(r[note].contains("time limit of 0.000001 s exceeded"), "{}", r[note]);
+        assert!(
+            r[note].contains("time limit of 0.000001 s exceeded"),
+            "{}",
+            r[note]
+        );
     }
     let _ = std::fs::remove_dir_all(&d);
 }
@@ -178,7 +210,10 @@ fn a_cells_walk_command_repeats_its_run_bit_for_bit() {
     let col = |n: &str| rows[0].iter().position(|h| h == n).unwrap();
     // a fallen run without the observer and a completed one with it
     for idx in [3usize, 6] {
-        let (_, cmd) = cmds.iter().find(|(i, _)| *i == idx).expect("a command for the run");
+        let (_, cmd) = cmds
+            .iter()
+            .find(|(i, _)| *i == idx)
+            .expect("a command for the run");
         let words: Vec<String> = cmd
             .split(' ')
             .map(|w| w.trim_matches('\'').to_string())
@@ -195,10 +230,21 @@ fn a_cells_walk_command_repeats_its_run_bit_for_bit() {
         )
         .unwrap();
         let row = &rows[1 + idx];
-        assert_eq!(s["status"].as_str().unwrap(), row[col("status")], "run {idx}");
-        assert_eq!(s["steps_completed"].as_u64().unwrap().to_string(), row[col("steps")]);
+        assert_eq!(
+            s["status"].as_str().unwrap(),
+            row[col("status")],
+            "run {idx}"
+        );
+        assert_eq!(
+            s["steps_completed"].as_u64().unwrap().to_string(),
+            row[col("steps")]
+        );
         let rms: f64 = row[col("rms_deg")].parse().unwrap();
-        assert_eq!(s["rms_tracking_error_deg_all"].as_f64().unwrap().to_bits(), rms.to_bits(), "run {idx}");
+        assert_eq!(
+            s["rms_tracking_error_deg_all"].as_f64().unwrap().to_bits(),
+            rms.to_bits(),
+            "run {idx}"
+        );
     }
     let _ = std::fs::remove_dir_all(&d);
 }

@@ -107,11 +107,20 @@ fn directions(j: usize) -> [u32; BITS as usize] {
 /// [`SOBOL_MAX_DIM`] dimensions (`seed` 0: no shift, the plain sequence
 /// starting at the origin).
 pub fn sobol(n: usize, d: usize, seed: u64) -> Vec<Vec<f64>> {
-    assert!(d <= SOBOL_MAX_DIM, "sobol: at most {SOBOL_MAX_DIM} dimensions");
+    assert!(
+        d <= SOBOL_MAX_DIM,
+        "sobol: at most {SOBOL_MAX_DIM} dimensions"
+    );
     let dirs: Vec<[u32; BITS as usize]> = (0..d).map(directions).collect();
     let mut rng = SplitMix64::new(seed);
     let shift: Vec<u32> = (0..d)
-        .map(|_| if seed == 0 { 0 } else { (rng.next_u64() >> 32) as u32 })
+        .map(|_| {
+            if seed == 0 {
+                0
+            } else {
+                (rng.next_u64() >> 32) as u32
+            }
+        })
         .collect();
     let mut x = vec![0u32; d];
     let mut out = Vec::with_capacity(n);
@@ -171,7 +180,15 @@ mod tests {
     #[test]
     fn sobol_starts_like_the_published_sequence() {
         let p = sobol(4, 2, 0);
-        assert_eq!(p, vec![vec![0.0, 0.0], vec![0.5, 0.5], vec![0.75, 0.25], vec![0.25, 0.75]]);
+        assert_eq!(
+            p,
+            vec![
+                vec![0.0, 0.0],
+                vec![0.5, 0.5],
+                vec![0.75, 0.25],
+                vec![0.25, 0.75]
+            ]
+        );
         // dimension 3 (s = 2, a = 1, m = 1, 3): 0, .5, .25, .75, then .375 .875 ...
         let p = sobol(6, 3, 0);
         let third: Vec<f64> = p.iter().map(|x| x[2]).collect();

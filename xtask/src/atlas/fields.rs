@@ -19,9 +19,9 @@ pub struct FieldSet {
 
 /// Parse `PATH=VALUE` (the `walk --set` form).
 pub fn parse_set(s: &str) -> Result<FieldSet, String> {
-    let (p, v) = s
-        .split_once('=')
-        .ok_or_else(|| format!("expected FIELD=VALUE (e.g. plant.mismatch.trunk_mass=1.2), got `{s}`"))?;
+    let (p, v) = s.split_once('=').ok_or_else(|| {
+        format!("expected FIELD=VALUE (e.g. plant.mismatch.trunk_mass=1.2), got `{s}`")
+    })?;
     let value: f64 = v
         .trim()
         .parse()
@@ -60,7 +60,11 @@ fn slot<'a>(root: &'a mut Value, path: &str) -> Result<&'a mut Value, String> {
     let mut cur = root;
     let mut at = String::new();
     for (key, idx) in segments(path)? {
-        let here = if at.is_empty() { "the scenario".to_string() } else { format!("`{at}`") };
+        let here = if at.is_empty() {
+            "the scenario".to_string()
+        } else {
+            format!("`{at}`")
+        };
         let obj = match cur {
             Value::Object(m) => m,
             Value::Null => {
@@ -79,7 +83,11 @@ fn slot<'a>(root: &'a mut Value, path: &str) -> Result<&'a mut Value, String> {
             ));
         }
         cur = obj.get_mut(&key).expect("checked above");
-        at = if at.is_empty() { key } else { format!("{at}.{key}") };
+        at = if at.is_empty() {
+            key
+        } else {
+            format!("{at}.{key}")
+        };
         for i in idx {
             let len = match cur {
                 Value::Array(a) => a.len(),
@@ -186,9 +194,22 @@ mod tests {
     #[test]
     fn unknown_paths_and_refused_values_name_the_field() {
         let base = paper();
-        let err = |p: &str, v: f64| apply(&base, &[FieldSet { path: p.into(), value: v }], "t").unwrap_err();
+        let err = |p: &str, v: f64| {
+            apply(
+                &base,
+                &[FieldSet {
+                    path: p.into(),
+                    value: v,
+                }],
+                "t",
+            )
+            .unwrap_err()
+        };
         let e = err("plant.mismatch.trunk_mas", 1.0);
-        assert!(e.contains("plant.mismatch.trunk_mas") && e.contains("trunk_mass"), "{e}");
+        assert!(
+            e.contains("plant.mismatch.trunk_mas") && e.contains("trunk_mass"),
+            "{e}"
+        );
         let e = err("plant.pushes[3].start", 1.0);
         assert!(e.contains("has 1 entries"), "{e}");
         let e = err("sensors.angle_noise", 0.1);
@@ -203,7 +224,9 @@ mod tests {
         let e = err("plant.ground_friction", 0.0);
         assert!(e.contains("`plant.ground_friction`"), "{e}");
         assert!(parse_set("gait.steps").unwrap_err().contains("FIELD=VALUE"));
-        assert!(parse_set("gait.steps=x").unwrap_err().contains("not a number"));
+        assert!(parse_set("gait.steps=x")
+            .unwrap_err()
+            .contains("not a number"));
         assert!(segments("a..b").is_err() && segments("a[x]").is_err());
     }
 }

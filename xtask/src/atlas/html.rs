@@ -81,7 +81,11 @@ fn short(x: f64) -> String {
     } else {
         let s = format!("{x:.4}");
         let s = s.trim_end_matches('0').trim_end_matches('.');
-        if s == "-0" { "0".into() } else { s.to_string() }
+        if s == "-0" {
+            "0".into()
+        } else {
+            s.to_string()
+        }
     }
 }
 
@@ -98,7 +102,9 @@ type Config = (String, usize, usize);
 fn configs(rows: &[Row]) -> BTreeMap<Config, Vec<&Row>> {
     let mut m: BTreeMap<Config, Vec<&Row>> = BTreeMap::new();
     for r in rows {
-        m.entry((r.backend.clone(), r.np, r.nc)).or_default().push(r);
+        m.entry((r.backend.clone(), r.np, r.nc))
+            .or_default()
+            .push(r);
     }
     m
 }
@@ -108,15 +114,27 @@ fn rate_colour(r: f64) -> String {
     let lerp = |a: [f64; 3], b: [f64; 3], t: f64| {
         [0, 1, 2].map(|i| (a[i] + (b[i] - a[i]) * t).round() as u8)
     };
-    let (red, yel, grn) = ([215.0, 48.0, 39.0], [254.0, 224.0, 139.0], [26.0, 152.0, 80.0]);
-    let c = if r < 0.5 { lerp(red, yel, r * 2.0) } else { lerp(yel, grn, r * 2.0 - 1.0) };
+    let (red, yel, grn) = (
+        [215.0, 48.0, 39.0],
+        [254.0, 224.0, 139.0],
+        [26.0, 152.0, 80.0],
+    );
+    let c = if r < 0.5 {
+        lerp(red, yel, r * 2.0)
+    } else {
+        lerp(yel, grn, r * 2.0 - 1.0)
+    };
     format!("rgb({},{},{})", c[0], c[1], c[2])
 }
 
 fn diff_colour(d: f64) -> String {
     // blue: the observer helps; red: it hurts
     let t = d.clamp(-1.0, 1.0).abs();
-    let c = if d >= 0.0 { [33.0, 102.0, 172.0] } else { [178.0, 24.0, 43.0] };
+    let c = if d >= 0.0 {
+        [33.0, 102.0, 172.0]
+    } else {
+        [178.0, 24.0, 43.0]
+    };
     let m = [0, 1, 2].map(|i| (255.0 + (c[i] - 255.0) * t).round() as u8);
     format!("rgb({},{},{})", m[0], m[1], m[2])
 }
@@ -126,12 +144,23 @@ fn cell_cmds(res: &Resolved, runs: &[&Row]) -> String {
     let mut s = String::new();
     for r in runs.iter().take(6) {
         if let Some(run) = res.runs.get(r.index) {
-            let _ = writeln!(s, "# run {} ({}, {}): {}", r.index, if r.ndo { "NDO on" } else { "NDO off" }, r.status, r.fall_cause);
+            let _ = writeln!(
+                s,
+                "# run {} ({}, {}): {}",
+                r.index,
+                if r.ndo { "NDO on" } else { "NDO off" },
+                r.status,
+                r.fall_cause
+            );
             let _ = writeln!(s, "{}", res.walk_command(run));
         }
     }
     if runs.len() > 6 {
-        let _ = writeln!(s, "# … and {} more runs in this cell (atlas.csv)", runs.len() - 6);
+        let _ = writeln!(
+            s,
+            "# … and {} more runs in this cell (atlas.csv)",
+            runs.len() - 6
+        );
     }
     esc(&s)
 }
@@ -149,12 +178,21 @@ fn heat_map<'a>(
     cell: &dyn Fn(usize, usize) -> Option<(f64, String, Vec<&'a Row>)>,
 ) -> String {
     let (cw, ch, left, top) = (44.0, 26.0, 70.0, 28.0);
-    let (w, h) = (left + cw * bx.centres.len() as f64 + 10.0, top + ch * by.centres.len() as f64 + 44.0);
+    let (w, h) = (
+        left + cw * bx.centres.len() as f64 + 10.0,
+        top + ch * by.centres.len() as f64 + 44.0,
+    );
     let mut s = format!("<svg class=\"map\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\"><text x=\"{left}\" y=\"16\" class=\"t\">{}</text>", esc(title));
     for iy in 0..by.centres.len() {
         // y grows upward
         let y = top + ch * (by.centres.len() - 1 - iy) as f64;
-        let _ = write!(s, "<text x=\"{}\" y=\"{}\" class=\"yl\">{}</text>", left - 4.0, y + ch * 0.65, by.label(iy));
+        let _ = write!(
+            s,
+            "<text x=\"{}\" y=\"{}\" class=\"yl\">{}</text>",
+            left - 4.0,
+            y + ch * 0.65,
+            by.label(iy)
+        );
         for ix in 0..bx.centres.len() {
             let x = left + cw * ix as f64;
             match cell(ix, iy) {
@@ -163,21 +201,37 @@ fn heat_map<'a>(
                     let _ = write!(s, "<g class=\"cell\" data-cmd=\"{}\"><rect x=\"{x}\" y=\"{y}\" width=\"{cw}\" height=\"{ch}\" fill=\"{fill}\"/><text x=\"{}\" y=\"{}\" class=\"v\">{label}</text></g>", cell_cmds(res, &runs), x + cw / 2.0, y + ch * 0.65);
                 }
                 None => {
-                    let _ = write!(s, "<rect x=\"{x}\" y=\"{y}\" width=\"{cw}\" height=\"{ch}\" fill=\"#eee\"/>");
+                    let _ = write!(
+                        s,
+                        "<rect x=\"{x}\" y=\"{y}\" width=\"{cw}\" height=\"{ch}\" fill=\"#eee\"/>"
+                    );
                 }
             }
         }
     }
     let yb = top + ch * by.centres.len() as f64;
     for ix in 0..bx.centres.len() {
-        let _ = write!(s, "<text x=\"{}\" y=\"{}\" class=\"xl\">{}</text>", left + cw * (ix as f64 + 0.5), yb + 14.0, bx.label(ix));
+        let _ = write!(
+            s,
+            "<text x=\"{}\" y=\"{}\" class=\"xl\">{}</text>",
+            left + cw * (ix as f64 + 0.5),
+            yb + 14.0,
+            bx.label(ix)
+        );
     }
-    let _ = write!(s, "<text x=\"{left}\" y=\"{}\" class=\"an\">x: {} · y: {}</text></svg>", yb + 34.0, esc(xname), esc(yname));
+    let _ = write!(
+        s,
+        "<text x=\"{left}\" y=\"{}\" class=\"an\">x: {} · y: {}</text></svg>",
+        yb + 34.0,
+        esc(xname),
+        esc(yname)
+    );
     s
 }
 
 fn rate_of(rows: &[&Row]) -> Option<f64> {
-    (!rows.is_empty()).then(|| rows.iter().filter(|r| r.success()).count() as f64 / rows.len() as f64)
+    (!rows.is_empty())
+        .then(|| rows.iter().filter(|r| r.success()).count() as f64 / rows.len() as f64)
 }
 
 /// The three maps (on, off, on − off) of one axis pair and configuration.
@@ -208,7 +262,16 @@ fn pair_maps(res: &Resolved, rows: &[&Row], i: usize, j: usize) -> String {
         let both: Vec<&Row> = on.iter().chain(off.iter()).copied().collect();
         Some((d, format!("{:+.0}", 100.0 * d), both))
     };
-    s += &heat_map(res, "on − off [points]", &bx, &by, &names[i], &names[j], true, &cell);
+    s += &heat_map(
+        res,
+        "on − off [points]",
+        &bx,
+        &by,
+        &names[i],
+        &names[j],
+        true,
+        &cell,
+    );
     s + "</div>"
 }
 
@@ -218,7 +281,12 @@ type Series = (String, &'static str, Vec<(f64, f64, Option<(f64, f64)>)>);
 fn chart(title: &str, xname: &str, yname: &str, series: &[Series], y01: bool) -> String {
     let (w, h, l, r, t, b) = (380.0, 230.0, 56.0, 12.0, 26.0, 44.0);
     let pts = series.iter().flat_map(|s| s.2.iter());
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for &(x, y, ci) in pts {
         x0 = x0.min(x);
         x1 = x1.max(x);
@@ -232,27 +300,57 @@ fn chart(title: &str, xname: &str, yname: &str, series: &[Series], y01: bool) ->
     if !x0.is_finite() || !y0.is_finite() {
         return format!("<p class=\"note\">{}: no data</p>", esc(title));
     }
-    if x1 <= x0 { x1 = x0 + 1.0; }
-    if y1 <= y0 { y1 = y0 + 1.0; }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    if y1 <= y0 {
+        y1 = y0 + 1.0;
+    }
     let px = |x: f64| l + (w - l - r) * (x - x0) / (x1 - x0);
     let py = |y: f64| h - b - (h - t - b) * (y - y0) / (y1 - y0);
     let mut s = format!("<svg class=\"chart\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\"><text x=\"{l}\" y=\"16\" class=\"t\">{}</text>", esc(title));
-    let _ = write!(s, "<rect x=\"{l}\" y=\"{t}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"#999\"/>", w - l - r, h - t - b);
+    let _ = write!(
+        s,
+        "<rect x=\"{l}\" y=\"{t}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"#999\"/>",
+        w - l - r,
+        h - t - b
+    );
     for k in 0..=4 {
-        let (xv, yv) = (x0 + (x1 - x0) * k as f64 / 4.0, y0 + (y1 - y0) * k as f64 / 4.0);
+        let (xv, yv) = (
+            x0 + (x1 - x0) * k as f64 / 4.0,
+            y0 + (y1 - y0) * k as f64 / 4.0,
+        );
         let _ = write!(s, "<text x=\"{}\" y=\"{}\" class=\"xl\">{}</text><text x=\"{}\" y=\"{}\" class=\"yl\">{}</text>", px(xv), h - b + 14.0, short(xv), l - 4.0, py(yv) + 4.0, short(yv));
     }
     let _ = write!(s, "<text x=\"{l}\" y=\"{}\" class=\"an\">{}</text><text x=\"8\" y=\"{}\" class=\"an\" transform=\"rotate(-90 8 {})\">{}</text>", h - 8.0, esc(xname), h / 2.0, h / 2.0, esc(yname));
     for (k, (name, colour, p)) in series.iter().enumerate() {
-        let line: Vec<String> = p.iter().map(|&(x, y, _)| format!("{:.1},{:.1}", px(x), py(y))).collect();
-        let _ = write!(s, "<polyline fill=\"none\" stroke=\"{colour}\" stroke-width=\"2\" points=\"{}\"/>", line.join(" "));
+        let line: Vec<String> = p
+            .iter()
+            .map(|&(x, y, _)| format!("{:.1},{:.1}", px(x), py(y)))
+            .collect();
+        let _ = write!(
+            s,
+            "<polyline fill=\"none\" stroke=\"{colour}\" stroke-width=\"2\" points=\"{}\"/>",
+            line.join(" ")
+        );
         for &(x, y, ci) in p {
             if let Some((lo, hi)) = ci {
                 let _ = write!(s, "<line x1=\"{0:.1}\" x2=\"{0:.1}\" y1=\"{1:.1}\" y2=\"{2:.1}\" stroke=\"{colour}\"/>", px(x), py(lo), py(hi));
             }
-            let _ = write!(s, "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3\" fill=\"{colour}\"/>", px(x), py(y));
+            let _ = write!(
+                s,
+                "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3\" fill=\"{colour}\"/>",
+                px(x),
+                py(y)
+            );
         }
-        let _ = write!(s, "<text x=\"{}\" y=\"{}\" fill=\"{colour}\" class=\"lg\">{}</text>", l + 8.0, t + 14.0 + 14.0 * k as f64, esc(name));
+        let _ = write!(
+            s,
+            "<text x=\"{}\" y=\"{}\" fill=\"{colour}\" class=\"lg\">{}</text>",
+            l + 8.0,
+            t + 14.0 + 14.0 * k as f64,
+            esc(name)
+        );
     }
     s + "</svg>"
 }
@@ -270,13 +368,20 @@ fn axis_curves(res: &Resolved, rows: &[&Row], i: usize) -> String {
         let mut pr = Vec::new();
         let mut pm = Vec::new();
         for (b, &x) in bins.centres.iter().enumerate() {
-            let cell: Vec<&&Row> = rows.iter().filter(|r| r.ndo == ndo && bins.index(r.values[i]) == Some(b)).collect();
+            let cell: Vec<&&Row> = rows
+                .iter()
+                .filter(|r| r.ndo == ndo && bins.index(r.values[i]) == Some(b))
+                .collect();
             if cell.is_empty() {
                 continue;
             }
             let k = cell.iter().filter(|r| r.success()).count();
             pr.push((x, k as f64 / cell.len() as f64, Some(wilson(k, cell.len()))));
-            let ok: Vec<f64> = cell.iter().filter(|r| r.success() && r.rms_deg.is_finite()).map(|r| r.rms_deg).collect();
+            let ok: Vec<f64> = cell
+                .iter()
+                .filter(|r| r.success() && r.rms_deg.is_finite())
+                .map(|r| r.rms_deg)
+                .collect();
             if !ok.is_empty() {
                 pm.push((x, ok.iter().sum::<f64>() / ok.len() as f64, None));
             }
@@ -292,15 +397,25 @@ fn axis_curves(res: &Resolved, rows: &[&Row], i: usize) -> String {
     format!(
         "<div class=\"row\">{}{}</div>",
         chart("success rate (Wilson 95 %)", name, "rate", &rate, true),
-        chart("RMS tracking error of completed runs", name, "deg", &rms, false)
+        chart(
+            "RMS tracking error of completed runs",
+            name,
+            "deg",
+            &rms,
+            false
+        )
     )
 }
 
 /// Indices of the push-force and push-onset axes, when the atlas has both.
 fn push_axes(res: &Resolved) -> Option<(usize, usize)> {
     let n = res.axis_names();
-    let f = n.iter().position(|p| p.starts_with("plant.pushes[") && p.contains(".force"))?;
-    let o = n.iter().position(|p| p.starts_with("plant.pushes[") && p.ends_with(".start"))?;
+    let f = n
+        .iter()
+        .position(|p| p.starts_with("plant.pushes[") && p.contains(".force"))?;
+    let o = n
+        .iter()
+        .position(|p| p.starts_with("plant.pushes[") && p.ends_with(".start"))?;
     Some((f, o))
 }
 
@@ -314,15 +429,32 @@ fn boundary(res: &Resolved, rows: &[&Row], f: usize, o: usize) -> String {
         for sign in [1.0, -1.0] {
             let mut p = Vec::new();
             for (b, &onset) in bo.centres.iter().enumerate() {
-                let mut forces: Vec<(usize, f64)> = bf.centres.iter().copied().enumerate().filter(|(_, v)| v * sign >= 0.0).collect();
+                let mut forces: Vec<(usize, f64)> = bf
+                    .centres
+                    .iter()
+                    .copied()
+                    .enumerate()
+                    .filter(|(_, v)| v * sign >= 0.0)
+                    .collect();
                 forces.sort_by(|a, b| (a.1 * sign).total_cmp(&(b.1 * sign)));
                 let mut held = None;
                 for (fi, fv) in forces {
-                    let cell: Vec<&&Row> = rows.iter().filter(|r| r.ndo == ndo && bo.index(r.values[o]) == Some(b) && bf.index(r.values[f]) == Some(fi)).collect();
+                    let cell: Vec<&&Row> = rows
+                        .iter()
+                        .filter(|r| {
+                            r.ndo == ndo
+                                && bo.index(r.values[o]) == Some(b)
+                                && bf.index(r.values[f]) == Some(fi)
+                        })
+                        .collect();
                     if cell.is_empty() {
                         continue;
                     }
-                    if cell.iter().all(|r| r.success()) { held = Some(fv) } else { break }
+                    if cell.iter().all(|r| r.success()) {
+                        held = Some(fv)
+                    } else {
+                        break;
+                    }
                 }
                 if let Some(v) = held {
                     p.push((onset, v, None));
@@ -330,7 +462,11 @@ fn boundary(res: &Resolved, rows: &[&Row], f: usize, o: usize) -> String {
             }
             if p.iter().any(|q| q.1 != 0.0) {
                 let dir = if sign > 0.0 { "+" } else { "−" };
-                series.push((format!("NDO {} ({dir})", if ndo { "on" } else { "off" }), colour, p));
+                series.push((
+                    format!("NDO {} ({dir})", if ndo { "on" } else { "off" }),
+                    colour,
+                    p,
+                ));
             }
         }
     }
@@ -339,7 +475,13 @@ fn boundary(res: &Resolved, rows: &[&Row], f: usize, o: usize) -> String {
         Some(k) => format!("{} (fraction of step {k})", n[o]),
         None => n[o].clone(),
     };
-    chart("survivable push: largest force with every run walking", &onset_label, &n[f], &series, false)
+    chart(
+        "survivable push: largest force with every run walking",
+        &onset_label,
+        &n[f],
+        &series,
+        false,
+    )
 }
 
 const STYLE: &str = "body{font:14px/1.4 system-ui,sans-serif;margin:1.5em;color:#222}h1{font-size:1.4em}h2{font-size:1.15em;margin-top:1.6em}h3{font-size:1em}table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}.row{display:flex;flex-wrap:wrap;gap:12px}svg text{font-size:11px}.t{font-weight:600}.yl{text-anchor:end}.xl{text-anchor:middle}.v{text-anchor:middle;font-size:10px}.an{fill:#555}.cell{cursor:pointer}.cell:hover rect{stroke:#000;stroke-width:2}#cmd{position:sticky;bottom:0;background:#f6f6f6;border:1px solid #bbb;padding:8px;white-space:pre-wrap;min-height:2em}.note{color:#666}";
@@ -357,9 +499,17 @@ fn summary_rows(rows: &[Row]) -> Vec<(String, usize, usize, (f64, f64), usize, f
             }
             let k = cell.iter().filter(|r| r.success()).count();
             let errors = cell.iter().filter(|r| r.status == "error").count();
-            let mut rms: Vec<f64> = cell.iter().filter(|r| r.success()).map(|r| r.rms_deg).collect();
+            let mut rms: Vec<f64> = cell
+                .iter()
+                .filter(|r| r.success())
+                .map(|r| r.rms_deg)
+                .collect();
             rms.sort_by(f64::total_cmp);
-            let med = if rms.is_empty() { f64::NAN } else { rms[rms.len() / 2] };
+            let med = if rms.is_empty() {
+                f64::NAN
+            } else {
+                rms[rms.len() / 2]
+            };
             let name = format!("{b} {np}x{nc} NDO {}", if ndo { "on" } else { "off" });
             out.push((name, cell.len(), k, wilson(k, cell.len()), errors, med));
         }
@@ -376,7 +526,11 @@ pub fn text_summary(res: &Resolved, rows: &[Row]) -> String {
         res.runs.len()
     );
     for (name, n, k, (lo, hi), e, med) in summary_rows(rows) {
-        let _ = writeln!(s, "| {name} | {n} | {k} | {:.2} [{lo:.2}, {hi:.2}] | {e} | {med:.3} |", k as f64 / n as f64);
+        let _ = writeln!(
+            s,
+            "| {name} | {n} | {k} | {:.2} [{lo:.2}, {hi:.2}] | {e} | {med:.3} |",
+            k as f64 / n as f64
+        );
     }
     s
 }
@@ -398,7 +552,12 @@ pub fn page(res: &Resolved, rows: &[Row]) -> String {
         }
         for i in 0..d {
             for j in i + 1..d.min(4) {
-                let _ = writeln!(h, "<h3>Success rate over {} × {}</h3>", esc(&res.spec.axes[i].path), esc(&res.spec.axes[j].path));
+                let _ = writeln!(
+                    h,
+                    "<h3>Success rate over {} × {}</h3>",
+                    esc(&res.spec.axes[i].path),
+                    esc(&res.spec.axes[j].path)
+                );
                 h += &pair_maps(res, &rs, i, j);
             }
         }
@@ -422,9 +581,15 @@ mod tests {
         let (lo, hi) = wilson(0, 10);
         assert!(lo == 0.0 && (hi - 0.2775).abs() < 1e-4, "{hi}");
         let (lo, hi) = wilson(10, 10);
-        assert!((lo - 0.7225).abs() < 1e-4 && (hi - 1.0).abs() < 1e-12, "{lo}");
+        assert!(
+            (lo - 0.7225).abs() < 1e-4 && (hi - 1.0).abs() < 1e-12,
+            "{lo}"
+        );
         let (lo, hi) = wilson(5, 10);
-        assert!((lo - 0.2366).abs() < 1e-4 && (hi - 0.7634).abs() < 1e-4, "{lo} {hi}");
+        assert!(
+            (lo - 0.2366).abs() < 1e-4 && (hi - 0.7634).abs() < 1e-4,
+            "{lo} {hi}"
+        );
         assert_eq!(wilson(0, 0), (0.0, 1.0));
     }
 

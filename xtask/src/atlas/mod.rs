@@ -118,7 +118,11 @@ fn simulate(
     // as `walk --backend`: the scenario's settings when it already uses that one
     let same = sc.controller.solver.name() == run.backend.name();
     let opts = RunOptions {
-        backend: if same { None } else { Some(run.backend.settings()) },
+        backend: if same {
+            None
+        } else {
+            Some(run.backend.settings())
+        },
         ndo: Some(run.ndo),
         horizon: None,
     };
@@ -139,7 +143,11 @@ fn run_one(res: &Resolved, run: &Run) -> Row {
     match out {
         Ok(Ok(s)) => {
             row.status = s.status.to_string();
-            row.fall_cause = s.fall_reason.clone().or(s.cause.clone()).unwrap_or_default();
+            row.fall_cause = s
+                .fall_reason
+                .clone()
+                .or(s.cause.clone())
+                .unwrap_or_default();
             row.steps = s.steps_completed;
             row.rms_deg = s.rms_tracking_error_deg_all;
             row.max_deg = s.max_tracking_error_deg;
@@ -168,7 +176,12 @@ fn run_one(res: &Resolved, run: &Run) -> Row {
     row
 }
 
-fn atlas_file(res: &Resolved, shard: Option<Shard>, rows: usize, meta: serde_json::Value) -> AtlasFile {
+fn atlas_file(
+    res: &Resolved,
+    shard: Option<Shard>,
+    rows: usize,
+    meta: serde_json::Value,
+) -> AtlasFile {
     AtlasFile {
         schema: SCHEMA.into(),
         spec: res.spec.clone(),
@@ -207,9 +220,11 @@ fn progress(n: usize, quiet: bool) -> indicatif::ProgressBar {
         indicatif::ProgressBar::new(n as u64)
     };
     bar.set_style(
-        indicatif::ProgressStyle::with_template("[{bar:40}] {pos}/{len} runs ({elapsed}, eta {eta})")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-            .progress_chars("#>-"),
+        indicatif::ProgressStyle::with_template(
+            "[{bar:40}] {pos}/{len} runs ({elapsed}, eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("#>-"),
     );
     bar
 }

@@ -191,9 +191,9 @@ impl Axis {
             Values::LogRange { from, to } if from > 0.0 && to > 0.0 && to.is_finite() => {
                 Ok((from.ln() + (to.ln() - from.ln()) * u).exp())
             }
-            Values::Range { .. } | Values::LogRange { .. } => {
-                Err(format!("axis `{p}`: bounds must be finite (and > 0 for LogRange)"))
-            }
+            Values::Range { .. } | Values::LogRange { .. } => Err(format!(
+                "axis `{p}`: bounds must be finite (and > 0 for LogRange)"
+            )),
             _ => Err(format!(
                 "axis `{p}`: a sampled design needs Range or LogRange values"
             )),
@@ -260,7 +260,9 @@ impl Resolved {
             }
         }
         if spec.ndo.is_empty() || spec.backends.is_empty() {
-            return Err(usage("spec `ndo` and `backends` need at least one value".into()));
+            return Err(usage(
+                "spec `ndo` and `backends` need at least one value".into(),
+            ));
         }
         if !(spec.time_limit_s.is_finite() && spec.time_limit_s > 0.0) {
             return Err(usage("spec `time_limit_s` must be > 0".into()));
@@ -351,7 +353,12 @@ impl Resolved {
             value: h.nc as f64,
         });
         let vals = &self.points[point];
-        let plain = self.spec.axes.iter().zip(vals).filter(|(a, _)| a.of_step.is_none());
+        let plain = self
+            .spec
+            .axes
+            .iter()
+            .zip(vals)
+            .filter(|(a, _)| a.of_step.is_none());
         sets.extend(plain.map(|(a, &v)| FieldSet {
             path: a.path.clone(),
             value: v,
@@ -397,7 +404,12 @@ impl Resolved {
                 .zip(&self.points[point])
                 .map(|(a, v)| format!("{} = {v}", a.path))
                 .collect();
-            format!("design point {point} ({}, {}x{})", vals.join(", "), h.np, h.nc)
+            format!(
+                "design point {point} ({}, {}x{})",
+                vals.join(", "),
+                h.np,
+                h.nc
+            )
         };
         self.sets(point, h)
             .and_then(|s| fields::apply(&self.base, &s, &self.spec.scenario))
@@ -431,8 +443,7 @@ impl Resolved {
 /// A word for a POSIX shell: quoted when it has characters the shell reads.
 pub fn shell_word(s: &str) -> String {
     if !s.is_empty()
-        && s
-            .chars()
+        && s.chars()
             .all(|c| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c))
     {
         s.to_string()

@@ -111,7 +111,9 @@ pub fn append<W: Write>(w: &mut csv::Writer<W>, r: &Row) -> std::io::Result<()> 
 /// A writer that appends to `path`, writing the header when the file is new
 /// or empty.
 pub fn open_append(path: &Path, axes: &[String]) -> std::io::Result<csv::Writer<std::fs::File>> {
-    let fresh = std::fs::metadata(path).map(|m| m.len() == 0).unwrap_or(true);
+    let fresh = std::fs::metadata(path)
+        .map(|m| m.len() == 0)
+        .unwrap_or(true);
     let f = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
@@ -152,13 +154,17 @@ fn parse_row(rec: &csv::StringRecord, n_axes: usize) -> Result<Row, String> {
         return Err(format!("{} cells, not a complete row", rec.len()));
     }
     let int = |i: usize| -> Result<usize, String> {
-        rec[i].parse().map_err(|_| format!("`{}` is not a count", &rec[i]))
+        rec[i]
+            .parse()
+            .map_err(|_| format!("`{}` is not a count", &rec[i]))
     };
     let t = LEAD.len() + n_axes;
     Ok(Row {
         index: int(0)?,
         point: int(1)?,
-        values: (2..t).map(|i| parse_num(&rec[i])).collect::<Result<_, _>>()?,
+        values: (2..t)
+            .map(|i| parse_num(&rec[i]))
+            .collect::<Result<_, _>>()?,
         backend: rec[t].to_string(),
         ndo: &rec[t + 1] == "on",
         np: int(t + 2)?,

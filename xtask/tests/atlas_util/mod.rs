@@ -17,7 +17,10 @@ pub fn tmp(name: &str) -> PathBuf {
 
 /// The workspace root.
 pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 /// A small atlas: 1-step walks of paper.ron, 2 × 2 grid, NDO on/off,
@@ -57,7 +60,11 @@ pub fn csv_without_timing(dir: &Path) -> Vec<Vec<String>> {
     let keep: Vec<usize> = (0..recs[0].len())
         .filter(|&i| !TIMING.contains(&&recs[0][i]))
         .collect();
-    assert_eq!(keep.len() + TIMING.len(), recs[0].len(), "timing columns present");
+    assert_eq!(
+        keep.len() + TIMING.len(),
+        recs[0].len(),
+        "timing columns present"
+    );
     recs.iter()
         .map(|rec| keep.iter().map(|&i| rec[i].to_string()).collect())
         .collect()
