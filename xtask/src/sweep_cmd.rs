@@ -212,7 +212,7 @@ pub fn shard_from_env(get: impl Fn(&str) -> Option<String>) -> Result<Option<Sha
     let n = num("SLURM_ARRAY_TASK_COUNT", None)?;
     let min = num("SLURM_ARRAY_TASK_MIN", Some(0))?;
     let step = num("SLURM_ARRAY_TASK_STEP", Some(1))?.max(1);
-    if id < min || (id - min) % step != 0 || (id - min) / step >= n {
+    if id < min || !(id - min).is_multiple_of(step) || (id - min) / step >= n {
         return Err(format!(
             "SLURM_ARRAY_TASK_ID={id} is not one of the {n} tasks from {min} in steps of {step}"
         ));

@@ -489,7 +489,10 @@ const STYLE: &str = "body{font:14px/1.4 system-ui,sans-serif;margin:1.5em;color:
 const SCRIPT: &str = "document.addEventListener('click',function(e){var c=e.target.closest('[data-cmd]');if(c){document.getElementById('cmd').textContent=c.getAttribute('data-cmd');}});";
 
 /// Per configuration and observer setting: runs, success, Wilson interval, median RMS.
-fn summary_rows(rows: &[Row]) -> Vec<(String, usize, usize, (f64, f64), usize, f64)> {
+/// Name, runs, completed, Wilson interval, errors, median RMS.
+type SummaryRow = (String, usize, usize, (f64, f64), usize, f64);
+
+fn summary_rows(rows: &[Row]) -> Vec<SummaryRow> {
     let mut out = Vec::new();
     for ((b, np, nc), rs) in configs(rows) {
         for ndo in [true, false] {

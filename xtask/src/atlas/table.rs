@@ -227,7 +227,7 @@ mod tests {
             point: i / 2,
             values: vec![0.1 + 0.2, -1e-9 * i as f64],
             backend: "riccati-rti".into(),
-            ndo: i % 2 == 0,
+            ndo: i.is_multiple_of(2),
             np: 20,
             nc: 10,
             status: "fell".into(),
