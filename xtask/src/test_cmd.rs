@@ -4,7 +4,10 @@
 //!    `PATH`, or named by the `CMAKE` variable), it also enables the `slsqp`
 //!    feature, so the NLopt backend is built and tested. Under CI
 //!    (`CI=true`) a missing CMake is an error, so CI always tests that
-//!    backend.
+//!    backend. Step 1 includes the atlas's Slurm test
+//!    (xtask/tests/atlas_slurm.rs), which starts a single-node Slurm of its
+//!    own: it needs root and Debian's `slurm-wlm` and `munge`, prints why it
+//!    skips where they are missing, and fails under CI when they are.
 //! 2. The Python package: `scripts/python-env.sh` makes `.venv` (python3 -m
 //!    venv), installs `python/requirements.txt` from PyPI and builds
 //!    `crates/biped-py` into it with maturin; then `pytest python/tests`,

@@ -248,3 +248,40 @@ fn a_cells_walk_command_repeats_its_run_bit_for_bit() {
     }
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn walk_set_refuses_unknown_fields_and_bad_values_naming_them() {
+    let d = tmp("walkset");
+    let out = d.join("w");
+    let o = out.to_str().unwrap();
+    for (set, needle) in [
+        ("plant.mismatch.trunk_mas=1.2", "plant.mismatch.trunk_mas"),
+        (
+            "plant.mismatch.trunk_mass=-1",
+            "`plant.mismatch.trunk_mass`",
+        ),
+        ("gait.steps=1.5", "whole number"),
+        ("plant.mismatch.trunk_mass", "FIELD=VALUE"),
+    ] {
+        let r = xtask(
+            &[
+                "walk",
+                "--scenario",
+                "scenarios/paper.ron",
+                "--set",
+                set,
+                "--quiet",
+                "--no-compare",
+                "--no-report",
+                "--out",
+                o,
+            ],
+            &root(),
+        );
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{set}: {err}");
+        assert!(err.contains(needle), "{set}: `{needle}` not in {err}");
+        assert!(!out.exists(), "{set}: nothing may run");
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
