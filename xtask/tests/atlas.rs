@@ -285,3 +285,50 @@ fn walk_set_refuses_unknown_fields_and_bad_values_naming_them() {
     }
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn an_atlas_killed_mid_run_resumes_to_the_same_table() {
+    let d = tmp("kill");
+    // 3-step walks on one thread: a few seconds, time to kill it in the middle
+    let spec = write(
+        &d,
+        "tiny3.ron",
+        &tiny_spec("").replace("value: 1)", "value: 3)"),
+    );
+    let full = d.join("full");
+    ok(&atlas(&spec, &full, &["--threads", "1"]));
+    let part = d.join("part");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(["atlas", "--quiet", "--threads", "1", "--spec"])
+        .arg(&spec)
+        .arg("--out")
+        .arg(&part)
+        .current_dir(root())
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let csv = part.join("atlas.csv");
+    let t0 = std::time::Instant::now();
+    let rows_now = || {
+        std::fs::read_to_string(&csv)
+            .map(|t| t.lines().skip(1).filter(|l| l.ends_with(",end")).count())
+            .unwrap_or(0)
+    };
+    while rows_now() < 1 && t0.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL: no chance to tidy up
+    child.wait().unwrap();
+    let at_kill = rows_now();
+    assert!(
+        (1..8).contains(&at_kill),
+        "killed with {at_kill} of 8 rows written"
+    );
+    let o = atlas(&spec, &part, &["--resume", "--threads", "1"]);
+    ok(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains(&format!("{at_kill} already in")), "{err}");
+    assert_eq!(csv_without_timing(&part), csv_without_timing(&full));
+    let _ = std::fs::remove_dir_all(&d);
+}
