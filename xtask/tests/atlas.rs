@@ -133,6 +133,13 @@ fn killed_atlas_resumes_without_losing_or_duplicating_rows_and_shards_merge() {
     ok(&o);
     assert!(String::from_utf8_lossy(&o.stderr).contains("0 runs to do"));
 
+    // a resume with another spec into that folder is refused
+    let other = write(&d, "other.ron", &tiny_spec("").replace("1.3", "1.4"));
+    let o = atlas(&other, &part, &["--resume"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("holds another atlas"));
+    assert_eq!(csv_without_timing(&part), reference);
+
     // three shards merge into the same table
     let mut dirs = Vec::new();
     for k in 1..=3 {

@@ -229,6 +229,25 @@ fn progress(n: usize, quiet: bool) -> indicatif::ProgressBar {
     bar
 }
 
+/// `--resume` into a folder of another spec would mix two atlases.
+fn check_same_atlas(out: &Path, res: &Resolved) -> Result<(), CmdError> {
+    let p = out.join("atlas.json");
+    let Ok(text) = std::fs::read_to_string(&p) else {
+        return Ok(());
+    };
+    let old: AtlasFile = serde_json::from_str(&text)
+        .map_err(|e| CmdError::usage(format!("{}: not an atlas.json: {e}", p.display())))?;
+    if old.spec_digest != spec::digest(&res.spec) || old.points != res.points {
+        return Err(CmdError::usage(format!(
+            "--resume: {} holds another atlas (its spec `{}` differs from this one): \
+             use another --out, or run without --resume to start over",
+            out.display(),
+            old.spec.name
+        )));
+    }
+    Ok(())
+}
+
 pub fn run(args: Args) -> Result<(), CmdError> {
     let spec = spec::read(&args.spec)?;
     let out = args
@@ -258,6 +277,7 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     let axes = res.axis_names();
     let mut done: Vec<Row> = Vec::new();
     if args.resume {
+        check_same_atlas(&out, &res)?;
         done = table::read(&csv_path, &axes).map_err(CmdError::usage)?;
         done.retain(|r| mine.iter().any(|m| m.index == r.index));
     } else {
