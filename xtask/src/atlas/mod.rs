@@ -248,6 +248,38 @@ fn check_same_atlas(out: &Path, res: &Resolved) -> Result<(), CmdError> {
     Ok(())
 }
 
+/// Run `todo` on `pool`, appending each row to the CSV at `csv_path` as it
+/// ends (flushed: a kill loses no finished row).
+fn execute(
+    res: &Resolved,
+    todo: &[&Run],
+    csv_path: &Path,
+    pool: &rayon::ThreadPool,
+    quiet: bool,
+) -> Result<Vec<Row>, CmdError> {
+    let writer = Mutex::new(
+        table::open_append(csv_path, &res.axis_names())
+            .map_err(|e| CmdError::failed(format!("{}: {e}", csv_path.display())))?,
+    );
+    let bar = progress(todo.len(), quiet);
+    let rows = pool.install(|| {
+        todo.par_iter()
+            .map(|run| {
+                let row = run_one(res, run);
+                if let Ok(mut w) = writer.lock() {
+                    if let Err(e) = table::append(&mut w, &row) {
+                        bar.println(format!("warning: {}: {e}", csv_path.display()));
+                    }
+                }
+                bar.inc(1);
+                row
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    Ok(rows)
+}
+
 pub fn run(args: Args) -> Result<(), CmdError> {
     let spec = spec::read(&args.spec)?;
     let out = args
@@ -290,10 +322,6 @@ pub fn run(args: Args) -> Result<(), CmdError> {
         .collect();
     write_json(&out, &atlas_file(&res, shard, done.len(), meta()))
         .map_err(|e| CmdError::failed(format!("writing {}: {e}", out.display())))?;
-    let writer = Mutex::new(
-        table::open_append(&csv_path, &axes)
-            .map_err(|e| CmdError::failed(format!("{}: {e}", csv_path.display())))?,
-    );
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()
@@ -309,23 +337,7 @@ pub fn run(args: Args) -> Result<(), CmdError> {
         csv_path.display(),
         pool.current_num_threads()
     );
-    let bar = progress(todo.len(), args.quiet);
-    let new: Vec<Row> = pool.install(|| {
-        todo.par_iter()
-            .map(|run| {
-                let row = run_one(&res, run);
-                if let Ok(mut w) = writer.lock() {
-                    if let Err(e) = table::append(&mut w, &row) {
-                        bar.println(format!("warning: {}: {e}", csv_path.display()));
-                    }
-                }
-                bar.inc(1);
-                row
-            })
-            .collect()
-    });
-    bar.finish_and_clear();
-    drop(writer);
+    let new = execute(&res, &todo, &csv_path, &pool, args.quiet)?;
     let mut rows = done;
     rows.extend(new);
     rows.sort_by_key(|r| r.index);
