@@ -246,7 +246,8 @@ fn pair_maps(res: &Resolved, rows: &[&Row], i: usize, j: usize) -> String {
         }
     }
     let mut s = String::from("<div class=\"row\">");
-    for ndo in [true, false] {
+    let present = |ndo: bool| rows.iter().any(|r| r.ndo == ndo);
+    for ndo in [true, false].into_iter().filter(|&n| present(n)) {
         let title = format!("success rate, NDO {}", if ndo { "on" } else { "off" });
         let cell = |a: usize, b: usize| {
             let runs = grid.get(&(a, b, ndo))?;
@@ -262,6 +263,9 @@ fn pair_maps(res: &Resolved, rows: &[&Row], i: usize, j: usize) -> String {
         let both: Vec<&Row> = on.iter().chain(off.iter()).copied().collect();
         Some((d, format!("{:+.0}", 100.0 * d), both))
     };
+    if !(present(true) && present(false)) {
+        return s + "</div>";
+    }
     s += &heat_map(
         res,
         "on − off [points]",
