@@ -1,6 +1,8 @@
 //! `cargo xtask sweep`: every combination of scenario × backend × observer ×
 //! horizon through the closed loop, in parallel (rayon), deterministic
-//! whatever the thread count; `sweep-merge` joins shard outputs.
+//! whatever the thread count; `sweep-merge` joins shard outputs. A shard is
+//! `--shard K/N` or, inside a Slurm job array, the array task
+//! ([`shard_from_env`]).
 
 use crate::output::RunMeta;
 use crate::walk_cmd::{load_scenario, parse_horizon, Backend, Horizon, OnOff};
@@ -34,7 +36,9 @@ pub struct Args {
     /// Smoke-test size: 1 step per run, horizons 10x5 and 20x10 (under two minutes).
     #[arg(long)]
     quick: bool,
-    /// Run only the K-th of N deterministic slices of the combinations (`K/N`, 1-based).
+    /// Run only the K-th of N deterministic slices of the combinations (`K/N`,
+    /// 1-based); inside a Slurm job array the slice comes from
+    /// SLURM_ARRAY_TASK_ID / SLURM_ARRAY_TASK_COUNT.
     #[arg(long, value_name = "K/N", value_parser = parse_shard)]
     shard: Option<Shard>,
     /// Worker threads (default: all cores).
