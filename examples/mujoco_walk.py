@@ -208,7 +208,7 @@ def walk(
         xml = export_model(scenario_path, ROOT / "out" / "mujoco" / "biped.xml")
     sim = MujocoBiped(xml, contact_force, release, sc_arm_height(scenario))
     dt = float(sim.m.opt.timestep)
-    ctrl = bn.BipedController(scenario, ndo=ndo, sample_period=dt, angles="joints")
+    ctrl = bn.BipedController(scenario, ndo=ndo, sample_period=dt, angles="joints", liftoff="rear_flag")
     sc = scenario.to_dict()
     fall = sc["simulation"]["fall"]
     step_period = sc["gait"]["step_period"]

@@ -82,7 +82,7 @@ mod reference;
 
 pub use biped::{
     BipedController, BuildError, ControllerEvent, ControllerSettings, Diagnostics, ExactTouchdown,
-    Output, PlantFacts, Sample, Sensed,
+    LiftoffRule, Output, PlantFacts, Sample, Sensed,
 };
 pub use frames::{Contact, JointAngles, JointState, JointTorques, Leg, LegTorques, LinkAngles};
 

@@ -5,7 +5,7 @@
 
 use biped_control::{
     BipedController, BuildError, Contact, ControllerEvent, ControllerSettings, JointState,
-    LawSettings, Leg, Output, Sample,
+    LawSettings, Leg, LiftoffRule, Output, Sample,
 };
 use biped_model::{BipedModel, ModelParams, Phase, Vec5};
 use ndo::{Measurement, ObserverSettings};
@@ -46,6 +46,7 @@ fn settings(stance: Leg, sample_period: f64) -> ControllerSettings {
         },
         sample_period,
         initial_stance: stance,
+        liftoff: LiftoffRule::Scheduled,
     }
 }
 
@@ -349,4 +350,40 @@ fn a_sample_period_that_does_not_divide_the_control_period_is_named() {
         .unwrap();
     assert!(matches!(e, BuildError::SamplePeriod { .. }));
     assert!(e.to_string().contains("sample_period"), "{e}");
+}
+
+#[test]
+fn with_the_rear_flag_rule_only_the_cleared_flag_ends_the_double_support() {
+    let dt = 0.01;
+    let (model, reference, m) = setup();
+    let mut s = settings(Leg::Left, dt);
+    s.liftoff = LiftoffRule::RearFlag;
+    let mut c = BipedController::new(model, &s, reference).unwrap();
+    let liftoff = c.liftoff_at();
+    let n = (liftoff / dt).ceil() as usize + 1;
+    // both feet down well past the scheduled lift-off: still double support
+    // (the Scheduled rule ends it here: spurious_flags_are_ignored_as_documented)
+    let e = hold(&mut c, &m, 0, n + 5, dt, Contact::BOTH);
+    assert!(
+        !e.iter()
+            .any(|x| matches!(x, ControllerEvent::Liftoff { .. })),
+        "{e:?}"
+    );
+    assert_eq!((c.phase(), c.stance()), (Phase::Dsp, Leg::Left));
+    // the rear (right) foot is seen off the ground: a late lift-off, once
+    let e = hold(&mut c, &m, n + 5, 2, dt, Contact::only(Leg::Left));
+    let lift: Vec<_> = e
+        .iter()
+        .filter(|x| matches!(x, ControllerEvent::Liftoff { .. }))
+        .collect();
+    assert_eq!(lift.len(), 1, "{e:?}");
+    assert!(matches!(
+        lift[0],
+        ControllerEvent::Liftoff {
+            leg: Leg::Right,
+            early: false,
+            ..
+        }
+    ));
+    assert_eq!(c.phase(), Phase::Ssp);
 }

@@ -13,7 +13,7 @@
 //! ```
 //!
 //! The Rust work of a call (`BipedController::step`: sense, the NMPC tick
-//! when due, the command) runs with the GIL held for now (see `step`).
+//! when due, the command) runs with the GIL released.
 
 use biped_control::{
     BipedController, Contact, ControllerEvent, JointAngles, JointState, JointTorques, Leg,
@@ -129,6 +129,7 @@ fn build(
     sc: &Scenario,
     sample_period: Option<f64>,
     initial_stance: Leg,
+    liftoff: LiftoffRule,
 ) -> PyResult<BipedController> {
     let setup = |e: &dyn std::fmt::Display| SimulationError::new_err(e.to_string());
     let nominal = BipedModel::new(sc.model).map_err(|e| setup(&e))?;
@@ -145,6 +146,7 @@ fn build(
         settings.sample_period = ts;
     }
     settings.initial_stance = initial_stance;
+    settings.liftoff = liftoff;
     BipedController::new(nominal, &settings, reference).map_err(|e| match e {
         biped_control::BuildError::SamplePeriod { .. } => {
             PyValueError::new_err(format!("sample_period: {e}"))
@@ -167,9 +169,9 @@ fn build(
 /// ``[left_hip, left_knee, left_ankle, right_hip, right_knee,
 /// right_ankle]`` [N m] (the non-stance ankle is 0: point feet).
 ///
-/// Not shared between threads (``unsendable``: nmpc-core's backends are
-/// `dyn OptimizerBackend` without a `Send` bound); use it from the thread
-/// that made it. For the same reason ``step`` holds the GIL.
+/// Not shared between threads (``unsendable``: the controller is `Send`
+/// but not `Sync`); use it from the thread that made it. ``step`` releases
+/// the GIL while the controller runs.
 #[pyclass(name = "BipedController", module = "biped_nmpc", unsendable)]
 pub struct PyBipedController {
     inner: BipedController,
@@ -270,10 +272,15 @@ impl PyBipedController {
     /// leg standing at step 0 (``"left"``: legs 1–2 of the spec). With
     /// ``allow_nonfinite=True`` a NaN in ``q``/``qdot`` is passed to the
     /// controller, which holds its last torque (event ``bad_measurement``)
-    /// instead of raising ValueError.
+    /// instead of raising ValueError. ``liftoff`` says what ends a double
+    /// support: ``"scheduled"`` (the rear flag clearing or the scheduled
+    /// end, whichever comes first; walker-sim's rigid feet) or
+    /// ``"rear_flag"`` (only the rear foot seen off the ground: soft or
+    /// flat feet that still carry load at the scheduled end, e.g. MuJoCo).
     #[new]
     #[pyo3(signature = (scenario, *, ndo = None, backend = None, horizon = None,
-        sample_period = None, angles = "links", initial_stance = "left", allow_nonfinite = false))]
+        sample_period = None, angles = "links", initial_stance = "left", allow_nonfinite = false,
+        liftoff = "scheduled"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         scenario: PyRef<'_, PyScenario>,
@@ -284,7 +291,17 @@ impl PyBipedController {
         angles: &str,
         initial_stance: &str,
         allow_nonfinite: bool,
+        liftoff: &str,
     ) -> PyResult<Self> {
+        let liftoff = match liftoff {
+            "scheduled" => LiftoffRule::Scheduled,
+            "rear_flag" => LiftoffRule::RearFlag,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "liftoff: expected 'scheduled' or 'rear_flag', got {other:?}"
+                )))
+            }
+        };
         let angles = match angles {
             "links" => AngleInput::Links,
             "joints" => AngleInput::Joints,
@@ -308,7 +325,7 @@ impl PyBipedController {
         }
         sc.validate(&sc.name.clone()).map_err(scenario_err)?;
         Ok(Self {
-            inner: build(&sc, sample_period, stance)?,
+            inner: build(&sc, sample_period, stance, liftoff)?,
             angles,
             allow_nonfinite,
             last_t: f64::NEG_INFINITY,
@@ -358,17 +375,17 @@ impl PyBipedController {
             contact: contact_arg(contacts)?,
             facts: self.facts(applied, phase)?,
         };
-        // The GIL is held here: `BipedController` is not `Send` (nmpc-core's
-        // `Box<dyn OptimizerBackend>` has no `Send` bound, although every
-        // backend type is `Send`), so `Python::detach` cannot take it, and
-        // this crate forbids `unsafe`. With `OptimizerBackend: Send` this
-        // becomes `py.detach(|| ...)` and the class loses `unsendable`.
+        // The GIL is released for the Rust work (another Python thread may
+        // run meanwhile); the object itself stays on its thread
+        // (`unsendable`: it is `Send` but not `Sync`).
         let inner = &mut self.inner;
-        let stepped = no_panic("the controller", || {
-            let t0 = std::time::Instant::now();
-            let out = inner.step(&sample);
-            let step_time_s = t0.elapsed().as_secs_f64();
-            Ok(Stepped { out, step_time_s })
+        let stepped = py.detach(|| {
+            no_panic("the controller", || {
+                let t0 = std::time::Instant::now();
+                let out = inner.step(&sample);
+                let step_time_s = t0.elapsed().as_secs_f64();
+                Ok(Stepped { out, step_time_s })
+            })
         })?;
         self.last_t = t;
         if let Some(r) = stepped

@@ -207,7 +207,7 @@ impl Iterate {
 /// its workspace (sized at first use, reused every tick). It never panics on
 /// numerical trouble: non-convergence is a [`SolveStatus`] in an `Ok`
 /// report, and a non-finite value never ends as `Converged`.
-pub trait OptimizerBackend {
+pub trait OptimizerBackend: Send {
     /// Short name (`"sqp"`, `"slsqp"`, `"riccati"`).
     fn name(&self) -> &'static str;
 

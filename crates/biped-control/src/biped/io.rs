@@ -19,6 +19,29 @@ pub struct ControllerSettings {
     pub sample_period: f64,
     /// The stance leg of step 0 (legs 1–2 of the reference's first step).
     pub initial_stance: Leg,
+    /// What ends the double support (see [`LiftoffRule`]).
+    pub liftoff: LiftoffRule,
+}
+
+/// What ends a double support.
+///
+/// The reference schedules the lift-off of the rear foot at the end of its
+/// double support `T_dsp`. A rigid foot (walker-sim's plant, the seed's
+/// model) leaves the ground exactly when the controller stops holding it,
+/// so the schedule is the event. A compliant or flat foot in another
+/// simulator (MuJoCo's soft contacts) can still carry load at that time:
+/// switching the NMPC's model to single support then predicts a free swing
+/// foot that is in fact on the ground.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LiftoffRule {
+    /// The first of: the rear flag clears (`early`), or the sample after the
+    /// first sample at or past the scheduled end. The default; walker-sim's.
+    #[default]
+    Scheduled,
+    /// Only the rear flag clearing ends it; past the scheduled end the
+    /// controller stays in double support (holding the rear foot) until the
+    /// foot is seen off the ground.
+    RearFlag,
 }
 
 /// A controller that cannot be built.

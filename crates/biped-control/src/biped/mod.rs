@@ -32,7 +32,8 @@
 //!   before the scheduled end of the DSP, [`Diagnostics::liftoff_at`]), or
 //!   at the sample after the first one at or past the scheduled end (the
 //!   controller commands the lift-off there, whatever the flag says: a
-//!   foot that drags is the next rule's case).
+//!   foot that drags is the next rule's case). With
+//!   [`LiftoffRule::RearFlag`] only the cleared flag ends it.
 //! * Single support: a touchdown is the *rising edge* of the swing foot's
 //!   flag: the flag must have been seen cleared at a sample of this single
 //!   support before it counts. A swing flag still set after the lift-off
@@ -82,8 +83,8 @@
 mod io;
 
 pub use io::{
-    BuildError, ControllerEvent, ControllerSettings, Diagnostics, ExactTouchdown, Output,
-    PlantFacts, Sample, Sensed,
+    BuildError, ControllerEvent, ControllerSettings, Diagnostics, ExactTouchdown, LiftoffRule,
+    Output, PlantFacts, Sample, Sensed,
 };
 
 use crate::frames::{JointState, JointTorques, Leg};
@@ -119,6 +120,7 @@ pub struct BipedController {
     model: BipedModel,
     sample_period: f64,
     samples_per_tick: usize,
+    liftoff_rule: LiftoffRule,
     machine: Machine,
     /// Time, measurement (labels of the current stance) and contact of the
     /// last sample; `None` before the first good one.
@@ -159,6 +161,7 @@ impl BipedController {
             model,
             sample_period: ts,
             samples_per_tick: n as usize,
+            liftoff_rule: settings.liftoff,
             machine: Machine {
                 stance: settings.initial_stance,
                 phase: Phase::Dsp,
@@ -394,7 +397,9 @@ impl BipedController {
         let t = sample.t;
         // the double support ends with the period after the sample at or
         // past the scheduled lift-off (the controller commands it there)
-        let scheduled = self.machine.phase == Phase::Dsp && t_prev >= self.liftoff_at() - 1e-9;
+        let scheduled = self.machine.phase == Phase::Dsp
+            && self.liftoff_rule == LiftoffRule::Scheduled
+            && t_prev >= self.liftoff_at() - 1e-9;
         // the phase over (t_prev, t]: the simulator's, else the previous
         // sample's, single support from the scheduled lift-off on
         let integrated = sample.facts.integrated_phase.unwrap_or(

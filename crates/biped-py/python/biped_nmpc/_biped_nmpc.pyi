@@ -187,7 +187,8 @@ class BipedController:
     flexion: the hinge angles of the floating MJCF). Torques:
     ``[left_hip, left_knee, left_ankle, right_hip, right_knee, right_ankle]``
     [N m], each conjugate to its joint angle (the non-stance ankle 0).
-    Use from the thread that made it; ``step`` holds the GIL.
+    Use from the thread that made it; ``step`` releases the GIL while the
+    controller runs.
     """
 
     def __init__(
@@ -201,6 +202,7 @@ class BipedController:
         angles: str = "links",
         initial_stance: str = "left",
         allow_nonfinite: bool = False,
+        liftoff: str = "scheduled",
     ) -> None: ...
     def step(
         self,

@@ -61,7 +61,7 @@ pub struct QpData<'a> {
 /// `[dynamics 10Np | q upper 5Np | q lower 5Np | τ upper 5Nc | τ lower 5Nc |
 /// ξ ≥ 0 ns·Np]` ([`QpLayout`]; clarabel's sign convention: `∇f + Aᵀy = 0`,
 /// inequality multipliers ≥ 0). A soft group's q rows read `±RΔθ − ξ ≤ b`.
-pub trait QpSubsolver {
+pub trait QpSubsolver: Send {
     /// Short name of the backend that uses this subsolver.
     fn backend_name(&self) -> &'static str;
     /// Does this subsolver handle soft limits ([`Ocp::q_soft`])? Default no:

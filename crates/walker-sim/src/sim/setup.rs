@@ -5,7 +5,7 @@
 use super::{RunOptions, SimError};
 use crate::plant::{Plant, PlantState};
 use crate::scenario::Scenario;
-use biped_control::{BipedController, ControllerSettings, LawSettings, Leg};
+use biped_control::{BipedController, ControllerSettings, LawSettings, Leg, LiftoffRule};
 use biped_model::{BipedModel, Phase, Vec2, Vec5};
 use traj_gen::Reference;
 
@@ -46,6 +46,7 @@ pub fn controller_settings(sc: &Scenario) -> ControllerSettings {
         },
         sample_period: sc.sensor_period(),
         initial_stance: FIRST_STANCE,
+        liftoff: LiftoffRule::Scheduled,
     }
 }
 
