@@ -138,13 +138,16 @@ fn an_upward_push_lifts_the_stance_foot_and_the_run_ends_there() {
         cause.starts_with("stance foot lifted at t = 0.50"),
         "{cause}"
     );
-    // measured: the normal force is negative from 0.507 s; fell at 0.510 s
+    // measured: "stance foot lifted at t = 0.5080 s: normal force -40.91 N
+    // <= 0 (violated for 3.0 ms, tolerance 2.0 ms)", the run ends at 0.510 s
     assert!(s.sim_time_s < 0.52, "ended at {} s", s.sim_time_s);
     assert!(s.contact_violations >= 1);
 }
 
 #[test]
 fn a_slippery_floor_makes_a_supporting_foot_slip() {
+    // measured: "stance foot slipped at t = 0.0010 s: outside the friction
+    // cone: |Fx| = 53.92 N > μ Fy = 22.50 N" (in the first double support)
     let mut sc = paper(1);
     sc.plant.ground_friction = 0.1;
     let r = run(&sc, true);
@@ -159,7 +162,9 @@ fn a_slippery_floor_makes_a_supporting_foot_slip() {
 fn a_flat_foot_with_a_three_centimetre_toe_tips_over_the_toe() {
     // the paper gait needs its centre of pressure 0.15 m behind the ankle
     // right after the first lift-off (a 5 cm heel tips there, at 0.021 s):
-    // with a long heel the 3 cm toe is what fails
+    // with a long heel the 3 cm toe is what fails; measured: "stance foot
+    // tipped over the toe at t = 0.4510 s: centre of pressure 0.0311 m ahead
+    // of the ankle, toe at 0.0300 m"
     let mut sc = paper(1);
     sc.plant.foot = FootModel::Flat {
         heel: 0.25,
