@@ -80,9 +80,8 @@ fn rms(r: &RunResult) -> f64 {
 #[test]
 fn ndo_reduces_the_tracking_error_at_the_paper_weights() {
     // Paper weights (W2 = 100 I), Np = 20, Nc = 10, one step. Without the
-    // observer the friction delays the first touchdown by ~170 ms and the
-    // re-phased second step is not feasible (see paper-no-ndo.ron), so this
-    // comparison ends at the first touchdown; the 2-step comparison below
+    // observer the friction delays the first touchdown by ~170 ms (the
+    // 10-step runs are in paper-no-ndo.ron); the 2-step comparison below
     // uses the stiffer W2 = 1000 I.
     let sc = paper(1);
     let (with, without) = std::thread::scope(|s| {
