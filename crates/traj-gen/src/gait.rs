@@ -1,8 +1,8 @@
 //! Gait parameters, the initial state and their validation.
 
 use crate::ik::{inverse_kinematics, inverse_kinematics_rates, leg_reach, IkError};
+use crate::plan::{check_plan, plan_steps, Start};
 use crate::poly::Kin1;
-use crate::reference::{check_plan, plan_steps, Start};
 use biped_model::{BipedModel, Phase, Vec2, Vec5};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;

@@ -108,6 +108,7 @@
 
 mod gait;
 mod ik;
+mod plan;
 mod poly;
 mod reference;
 

@@ -382,58 +382,14 @@ impl Plant {
             let y1 = self.model.points(&th1).tip[1];
             let vy1 = (self.model.tip_jacobian(&th1) * thd1)[1];
             if self.armed && y1 < 0.0 && vy1 < 0.0 {
-                // locate the crossing by bisection on the step length
-                let (mut lo, mut hi) = (0.0, h);
-                let mut best = (th1, thd1, h, y1);
-                for _ in 0..60 {
-                    let mid = 0.5 * (lo + hi);
-                    let (pm, vm, _) = self
-                        .integrate(Phase::Ssp, t0, &s.theta, &s.thetadot, &torque, mid)
-                        .map_err(wrap)?;
-                    let ym = self.model.points(&pm).tip[1];
-                    if ym > 0.0 {
-                        lo = mid;
-                    } else {
-                        hi = mid;
-                        best = (pm, vm, mid, ym);
-                    }
-                    if hi - lo < 1e-10 {
-                        break;
-                    }
-                }
-                let (pc, vc, tc, yc) = best;
-                let ke0 = self.model.kinetic_energy(&pc, &vc);
-                let imp = self.model.impact(&mut self.data, &pc, &vc).map_err(wrap)?;
-                let ke1 = self.model.kinetic_energy(&pc, &imp.thetadot_plus);
-                // momentum balance over the impact: M Δv_com = Λ + Λ_stance
-                let dv_com = self.model.com_velocity(&pc, &imp.thetadot_plus)
-                    - self.model.com_velocity(&pc, &vc);
-                let stance_impulse = dv_com * self.model.total_mass - imp.impulse;
-                let sw = switch_legs(
-                    &self.model,
-                    &pc,
-                    &imp.thetadot_plus,
-                    &self.state.stance_foot,
-                );
-                let foot_x = sw.stance_foot_world[0];
-                events.push(PlantEvent::Touchdown {
-                    t: t0 + tc,
-                    step: self.state.step,
-                    foot_x,
-                    impulse: imp.impulse,
-                    kinetic_energy: (ke0, ke1),
-                    residual_height: yc,
-                    stance_impulse,
-                });
-                self.state.rear_foot = self.state.stance_foot;
-                // the landed foot is on the ground: its world y is 0 by definition
-                self.state.stance_foot = Vec2::new(foot_x, 0.0);
-                self.state.phase = Phase::Dsp;
-                self.state.step += 1;
-                self.armed = false;
+                let crossing = self
+                    .locate_touchdown(&s, &torque, (th1, thd1, h, y1))
+                    .map_err(wrap)?;
+                let (event, sw) = self.touchdown(crossing).map_err(wrap)?;
+                events.push(event);
                 th = sw.theta;
                 thd = sw.thetadot;
-                touched = Some(t0 + tc);
+                touched = Some(t0 + crossing.2);
             } else if y1 > self.arm_height {
                 self.armed = true;
             }
@@ -446,11 +402,106 @@ impl Plant {
         self.state.t = touched.unwrap_or(t0 + h);
         self.state.theta = th;
         self.state.thetadot = thd;
-        // outputs at the new state
-        let t1 = self.state.t;
-        let phase = self.state.phase;
+        self.update_outputs(&torque, s.phase, substeps)?;
+        let (t1, lambda) = (self.state.t, self.outputs.lambda);
+        if touched.is_none() && self.state.phase == Phase::Dsp && lambda[1] <= 0.0 {
+            self.state.phase = Phase::Ssp;
+            self.armed = false;
+            events.push(PlantEvent::Liftoff {
+                t: t1,
+                step: self.state.step,
+                early: true,
+            });
+        }
+        Ok(events)
+    }
+
+    /// The touchdown inside a single-support step from `s` whose end state
+    /// `end = (θ, θ̇, h, tip height)` is below the ground: the crossing
+    /// located by bisection on the step length, as `(θ, θ̇, τ_c, tip height)`
+    /// with `τ_c` the time into the step.
+    fn locate_touchdown(
+        &mut self,
+        s: &PlantState,
+        torque: &Vec5,
+        end: (Vec5, Vec5, f64, f64),
+    ) -> Result<(Vec5, Vec5, f64, f64), DynamicsError> {
+        let (mut lo, mut hi) = (0.0, end.2);
+        let mut best = end;
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            let (pm, vm, _) =
+                self.integrate(Phase::Ssp, s.t, &s.theta, &s.thetadot, torque, mid)?;
+            let ym = self.model.points(&pm).tip[1];
+            if ym > 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+                best = (pm, vm, mid, ym);
+            }
+            if hi - lo < 1e-10 {
+                break;
+            }
+        }
+        Ok(best)
+    }
+
+    /// Impact and leg switch at the located `crossing` (see
+    /// [`Self::locate_touchdown`]): the event, and the state switched to
+    /// the new labels; the plant's feet, phase and step are updated.
+    fn touchdown(
+        &mut self,
+        crossing: (Vec5, Vec5, f64, f64),
+    ) -> Result<(PlantEvent, biped_model::SwitchedState), DynamicsError> {
+        let (pc, vc, tc, yc) = crossing;
+        let ke0 = self.model.kinetic_energy(&pc, &vc);
+        let imp = self.model.impact(&mut self.data, &pc, &vc)?;
+        let ke1 = self.model.kinetic_energy(&pc, &imp.thetadot_plus);
+        // momentum balance over the impact: M Δv_com = Λ + Λ_stance
+        let dv_com =
+            self.model.com_velocity(&pc, &imp.thetadot_plus) - self.model.com_velocity(&pc, &vc);
+        let stance_impulse = dv_com * self.model.total_mass - imp.impulse;
+        let sw = switch_legs(
+            &self.model,
+            &pc,
+            &imp.thetadot_plus,
+            &self.state.stance_foot,
+        );
+        let foot_x = sw.stance_foot_world[0];
+        let event = PlantEvent::Touchdown {
+            t: self.state.t + tc,
+            step: self.state.step,
+            foot_x,
+            impulse: imp.impulse,
+            kinetic_energy: (ke0, ke1),
+            residual_height: yc,
+            stance_impulse,
+        };
+        self.state.rear_foot = self.state.stance_foot;
+        // the landed foot is on the ground: its world y is 0 by definition
+        self.state.stance_foot = Vec2::new(foot_x, 0.0);
+        self.state.phase = Phase::Dsp;
+        self.state.step += 1;
+        self.armed = false;
+        Ok((event, sw))
+    }
+
+    /// Accelerations, forces and disturbances at the (new) state under the
+    /// generalized `torque`, stored as the step's outputs.
+    fn update_outputs(
+        &mut self,
+        torque: &Vec5,
+        integrated_phase: Phase,
+        substeps: usize,
+    ) -> Result<(), PlantError> {
+        let (t1, th, thd, phase) = (
+            self.state.t,
+            self.state.theta,
+            self.state.thetadot,
+            self.state.phase,
+        );
         let acc = self
-            .accel(phase, t1, &th, &thd, &torque)
+            .accel(phase, t1, &th, &thd, torque)
             .map_err(|source| PlantError::Dynamics { t: t1, source })?;
         let lambda = if phase == Phase::Dsp {
             self.data.lambda
@@ -467,19 +518,10 @@ impl Plant {
             stance_force: total_force - lambda - push_force,
             push_force,
             external,
-            applied: torque,
-            integrated_phase: s.phase,
+            applied: *torque,
+            integrated_phase,
             substeps,
         };
-        if touched.is_none() && phase == Phase::Dsp && lambda[1] <= 0.0 {
-            self.state.phase = Phase::Ssp;
-            self.armed = false;
-            events.push(PlantEvent::Liftoff {
-                t: t1,
-                step: self.state.step,
-                early: true,
-            });
-        }
-        Ok(events)
+        Ok(())
     }
 }
