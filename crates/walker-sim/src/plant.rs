@@ -2,25 +2,41 @@
 //! joint friction, pushes, event-located touchdown, impact, leg switch, DSP
 //! with Baumgarte drift control, and lift-off.
 //!
-//! Integration: classical RK4 over each plant step `h`, subdivided where the
-//! smoothed Coulomb friction is stiff. Its slope at zero rate is
-//! `k = coulomb / ε + viscous` (500.6 N m s/rad for the seed's friction with
-//! ε = 0.01 rad/s), and the fastest mode of `θ̈ = −D⁻¹ Sᵀ K S θ̇` (`S = I` on
-//! absolute rates, `S = R` on relative ones) has the rate
-//! `λ ≤ k · tr(S D⁻¹ Sᵀ)` (≈ 21 000 1/s at the seed's posture), outside
-//! RK4's stability interval (`h λ ≤ 2.78`) for any `h` above ~0.13 ms. A step
-//! is *stiff* when a friction rate can come within `3ε` of zero during it
-//! (the interval from the rate at the step start to its first-order
-//! prediction `v + h v̇` at the end, widened by `3ε`); a stiff step is split
-//! into `n = ⌈h λ / 2⌉` equal RK4 substeps. Elsewhere the slope is below
-//! `coulomb · sech²(3) / ε + viscous ≈ 5.6` N m s/rad and one RK4 step of
-//! up to 5 ms is well inside the stability interval.
+//! Integration (docs/plant.md): one step of the implicit–explicit
+//! Runge–Kutta scheme ARS(4,4,3) of Ascher, Ruuth & Spiteri (1997) per plant
+//! step `h`, third order, with the joint friction implicit and everything
+//! else explicit. The friction of seed eq. (21), smoothed as the spec asks
+//! (`tanh(θ̇/ε)`, ε = 0.01 rad/s), has the slope `c/ε + μ` = 500.6 N m s/rad
+//! at zero rate: the mode `θ̈ = −D⁻¹ Sᵀ K S θ̇` it creates decays at up to
+//! ~21 000 1/s at the seed's posture, and an explicit step of 1 ms (hλ ≈ −21)
+//! is far outside any explicit method's stability region. Split the
+//! dynamics as
+//!
+//! ```text
+//! θ̇' = a_E(t, θ, θ̇) + a_I(θ, θ̇),   θ' = θ̇ (explicit),
+//! a_E: actuation, pushes, gravity, Coriolis, DSP constraint with Baumgarte,
+//! a_I = A(θ) (−Sᵀ f(S θ̇)): friction through the (constrained) inverse mass,
+//! ```
+//!
+//! `A = D⁻¹` in single support, `A = D⁻¹ − D⁻¹Jᵀ(JD⁻¹Jᵀ)⁻¹JD⁻¹` in double
+//! support (the friction also changes the rear-foot force). Stage `i` of the
+//! scheme (`c = 0, ½, ⅔, ½, 1`) takes its positions explicitly,
+//! `θᵢ = θₙ + h Σ_{j<i} a^E_ij θ̇ⱼ`, and its rates from the implicit stage
+//! equation `θ̇ᵢ = θ̇*ᵢ + (h/2) a_I(θᵢ, θ̇ᵢ)`, solved exactly (`friction`:
+//! a strictly convex problem, damped Newton). The scheme is stiffly accurate
+//! and its implicit part L-stable, so a stiff "stick" of the smoothed
+//! friction settles on its slow manifold in one step instead of ringing.
+//! Without friction it is a four-stage explicit third-order method.
+//! Per plant step: four evaluations of the forward dynamics, four mass
+//! matrices and the Newton iterations (5×5 Cholesky each).
 
-use crate::scenario::{FrictionKind, FrictionSettings, Push, PushPoint, SimSettings};
+mod friction;
+
+use crate::scenario::{FrictionSettings, Push, PushPoint, SimSettings};
 use biped_model::{
-    actuator_to_generalized, r_matrix, switch_legs, BipedData, BipedModel, DynamicsError, Phase,
-    Vec2, Vec5,
+    actuator_to_generalized, switch_legs, BipedData, BipedModel, DynamicsError, Phase, Vec2, Vec5,
 };
+use friction::Friction;
 use thiserror::Error;
 
 /// A failure of the plant integration.
@@ -103,8 +119,9 @@ pub struct PlantOutputs {
     /// The contact phase the step was integrated in (DSP or SSP; at a
     /// scheduled lift-off the plant switches to SSP before it integrates).
     pub integrated_phase: Phase,
-    /// RK4 substeps the step was split into (1 where friction is not stiff).
-    pub substeps: usize,
+    /// Newton iterations of the step's implicit friction stages (0 without
+    /// friction; four stages per step, more when a touchdown is located).
+    pub friction_iterations: usize,
     /// External generalized disturbance (friction + pushes) [N m].
     pub external: Vec5,
     /// Generalized actuator torque `Rᵀτ` under which these outputs were
@@ -122,17 +139,32 @@ impl Default for PlantOutputs {
             external: Vec5::zeros(),
             applied: Vec5::zeros(),
             integrated_phase: Phase::Dsp,
-            substeps: 1,
+            friction_iterations: 0,
         }
     }
 }
 
-/// Largest `h λ` of a stiff RK4 substep (RK4's real stability interval ends
-/// at −2.785).
-const STIFF_H_LAMBDA: f64 = 2.0;
-
-/// A friction rate within this many smoothing widths ε of zero makes a step stiff.
-const STIFF_MARGIN: f64 = 3.0;
+/// The implicit–explicit scheme ARS(4,4,3) (Ascher, Ruuth & Spiteri 1997,
+/// Section 2.8): explicit tableau `A_E`, implicit `A_I` (diagonal ½), both
+/// with the weights of their last row (stiffly accurate) and the nodes `C`.
+/// Order 3, coupling conditions included (checked in the tests).
+pub(crate) const ARS_AE: [[f64; 5]; 5] = [
+    [0.0; 5],
+    [0.5, 0.0, 0.0, 0.0, 0.0],
+    [11.0 / 18.0, 1.0 / 18.0, 0.0, 0.0, 0.0],
+    [5.0 / 6.0, -5.0 / 6.0, 0.5, 0.0, 0.0],
+    [0.25, 1.75, 0.75, -1.75, 0.0],
+];
+/// Implicit tableau of ARS(4,4,3) (see [`ARS_AE`]).
+pub(crate) const ARS_AI: [[f64; 5]; 5] = [
+    [0.0; 5],
+    [0.0, 0.5, 0.0, 0.0, 0.0],
+    [0.0, 1.0 / 6.0, 0.5, 0.0, 0.0],
+    [0.0, -0.5, 0.5, 0.5, 0.0],
+    [0.0, 1.5, -1.5, 0.5, 0.5],
+];
+/// Nodes of ARS(4,4,3).
+const ARS_C: [f64; 5] = [0.0, 0.5, 2.0 / 3.0, 0.5, 1.0];
 
 /// The simulated robot.
 #[derive(Debug, Clone)]
@@ -140,12 +172,18 @@ pub struct Plant {
     model: BipedModel,
     data: BipedData,
     state: PlantState,
-    friction: FrictionSettings,
+    friction: Friction,
     pushes: Vec<Push>,
     baumgarte: [f64; 2],
     arm_height: f64,
     armed: bool,
     outputs: PlantOutputs,
+    /// The friction acceleration `a_I` of the last stage of the last
+    /// accepted step (Newton's start of the next step; zero after a change
+    /// of contact phase).
+    friction_accel: Vec5,
+    /// `a_I` of the last stage of the last `integrate` call.
+    last_stage_friction: Vec5,
 }
 
 impl Plant {
@@ -162,12 +200,14 @@ impl Plant {
             model,
             data,
             state,
-            friction,
+            friction: Friction::new(friction),
             pushes,
             baumgarte: sim.baumgarte,
             arm_height: sim.touchdown_arm_height,
             armed: false,
             outputs: PlantOutputs::default(),
+            friction_accel: Vec5::zeros(),
+            last_stage_friction: Vec5::zeros(),
         }
     }
 
@@ -200,63 +240,14 @@ impl Plant {
             .sum()
     }
 
-    /// RK4 substeps for a step of length `h` from `(θ, θ̇)` (see the module
-    /// documentation): 1 unless a friction rate may pass within `3ε` of zero.
-    fn substeps_for(
-        &mut self,
-        phase: Phase,
-        t: f64,
-        theta: &Vec5,
-        thetadot: &Vec5,
-        torque: &Vec5,
-        h: f64,
-    ) -> Result<usize, DynamicsError> {
-        let f = self.friction;
-        if f.kind == FrictionKind::None || f.coulomb == 0.0 {
-            return Ok(1);
-        }
-        let acc = self.accel(phase, t, theta, thetadot, torque)?;
-        let r = r_matrix();
-        let (v0, v1) = match f.kind {
-            FrictionKind::Relative => (r * thetadot, r * (thetadot + acc * h)),
-            _ => (*thetadot, thetadot + acc * h),
-        };
-        let w = STIFF_MARGIN * f.smoothing;
-        let stiff = (0..5).any(|i| v0[i].min(v1[i]) - w < 0.0 && v0[i].max(v1[i]) + w > 0.0);
-        if !stiff {
-            return Ok(1);
-        }
-        let dinv = self
-            .model
-            .mass_matrix(theta)
-            .try_inverse()
-            .ok_or(DynamicsError::Singular("plant mass matrix"))?;
-        let trace = match f.kind {
-            FrictionKind::Relative => (r * dinv * r.transpose()).trace(),
-            _ => dinv.trace(),
-        };
-        let lambda = (f.coulomb / f.smoothing + f.viscous) * trace;
-        let n = (h * lambda / STIFF_H_LAMBDA).ceil();
-        Ok(if n.is_finite() {
-            n.clamp(1.0, 1e4) as usize
-        } else {
-            1
-        })
-    }
-
     /// External generalized force at `t`: friction (−T_f) plus pushes.
     pub fn external_torque(&self, t: f64, theta: &Vec5, thetadot: &Vec5) -> Vec5 {
-        let f = &self.friction;
-        let sgn = |v: f64| (v / f.smoothing).tanh();
-        let mut td = match f.kind {
-            FrictionKind::None => Vec5::zeros(),
-            FrictionKind::Absolute => -thetadot.map(|v| f.coulomb * sgn(v) + f.viscous * v),
-            FrictionKind::Relative => {
-                let r = r_matrix();
-                let qd = r * thetadot;
-                -(r.transpose() * qd.map(|v| f.coulomb * sgn(v) + f.viscous * v))
-            }
-        };
+        self.friction.generalized(thetadot) + self.push_torque(t, theta)
+    }
+
+    /// Generalized force of the pushes acting at `t`, `Σ Jᵀ F_push`.
+    fn push_torque(&self, t: f64, theta: &Vec5) -> Vec5 {
+        let mut td = Vec5::zeros();
         for p in &self.pushes {
             if t >= p.start && t < p.start + p.duration {
                 let j = match p.point {
@@ -269,6 +260,7 @@ impl Plant {
         td
     }
 
+    /// Accelerations under everything (friction included).
     fn accel(
         &mut self,
         phase: Phase,
@@ -278,10 +270,35 @@ impl Plant {
         torque: &Vec5,
     ) -> Result<Vec5, DynamicsError> {
         let total = torque + self.external_torque(t, theta, thetadot);
+        self.dynamics(phase, theta, thetadot, &total)
+    }
+
+    /// The explicit part `a_E`: accelerations without the friction.
+    fn accel_explicit(
+        &mut self,
+        phase: Phase,
+        t: f64,
+        theta: &Vec5,
+        thetadot: &Vec5,
+        torque: &Vec5,
+    ) -> Result<Vec5, DynamicsError> {
+        let total = torque + self.push_torque(t, theta);
+        self.dynamics(phase, theta, thetadot, &total)
+    }
+
+    /// Forward dynamics under the generalized force `total` (Baumgarte-
+    /// stabilized in double support).
+    fn dynamics(
+        &mut self,
+        phase: Phase,
+        theta: &Vec5,
+        thetadot: &Vec5,
+        total: &Vec5,
+    ) -> Result<Vec5, DynamicsError> {
         match phase {
             Phase::Ssp => {
                 self.model
-                    .forward_dynamics(&mut self.data, Phase::Ssp, theta, thetadot, &total)
+                    .forward_dynamics(&mut self.data, Phase::Ssp, theta, thetadot, total)
             }
             Phase::Dsp => {
                 let [alpha, beta] = self.baumgarte;
@@ -293,15 +310,15 @@ impl Plant {
                     &mut self.data,
                     theta,
                     thetadot,
-                    &total,
+                    total,
                     &bias,
                 )
             }
         }
     }
 
-    /// Integrate over `h` with RK4, split into the substeps the friction
-    /// needs; returns the state and the number of substeps.
+    /// One ARS(4,4,3) step of length `h` (module documentation); returns
+    /// the state and the Newton iterations of its implicit stages.
     fn integrate(
         &mut self,
         phase: Phase,
@@ -311,37 +328,54 @@ impl Plant {
         torque: &Vec5,
         h: f64,
     ) -> Result<(Vec5, Vec5, usize), DynamicsError> {
-        let n = self.substeps_for(phase, t, theta, thetadot, torque, h)?;
-        let hs = h / n as f64;
-        let (mut th, mut thd) = (*theta, *thetadot);
-        for i in 0..n {
-            (th, thd) = self.rk4(phase, t + i as f64 * hs, &th, &thd, torque, hs)?;
+        let mut rates = [*thetadot; 5];
+        let mut a_e = [Vec5::zeros(); 4];
+        let mut a_i = [Vec5::zeros(); 5];
+        // Newton's start at stage 1: the last friction acceleration of the
+        // previous step (kept in the same contact phase and labels)
+        a_i[0] = self.friction_accel;
+        a_e[0] = self.accel_explicit(phase, t, theta, thetadot, torque)?;
+        let (mut th, mut iterations) = (*theta, 0);
+        for i in 1..5 {
+            th = *theta;
+            let mut pred = *thetadot;
+            for j in 0..i {
+                th += rates[j] * (h * ARS_AE[i][j]);
+                pred += a_e[j] * (h * ARS_AE[i][j]) + a_i[j] * (h * ARS_AI[i][j]);
+            }
+            let k = h * ARS_AI[i][i];
+            let guess = a_i[i - 1] * k;
+            let (v, n) = self.implicit_friction(phase, &th, &pred, k, &guess)?;
+            iterations += n;
+            a_i[i] = (v - pred) / k;
+            rates[i] = v;
+            if i < 4 {
+                a_e[i] = self.accel_explicit(phase, t + ARS_C[i] * h, &th, &v, torque)?;
+            }
         }
-        Ok((th, thd, n))
-    }
-
-    fn rk4(
-        &mut self,
-        phase: Phase,
-        t: f64,
-        theta: &Vec5,
-        thetadot: &Vec5,
-        torque: &Vec5,
-        h: f64,
-    ) -> Result<(Vec5, Vec5), DynamicsError> {
-        let a1 = self.accel(phase, t, theta, thetadot, torque)?;
-        let (p2, v2) = (theta + thetadot * (0.5 * h), thetadot + a1 * (0.5 * h));
-        let a2 = self.accel(phase, t + 0.5 * h, &p2, &v2, torque)?;
-        let (p3, v3) = (theta + v2 * (0.5 * h), thetadot + a2 * (0.5 * h));
-        let a3 = self.accel(phase, t + 0.5 * h, &p3, &v3, torque)?;
-        let (p4, v4) = (theta + v3 * h, thetadot + a3 * h);
-        let a4 = self.accel(phase, t + h, &p4, &v4, torque)?;
-        let th = theta + (thetadot + (v2 + v3) * 2.0 + v4) * (h / 6.0);
-        let thd = thetadot + (a1 + (a2 + a3) * 2.0 + a4) * (h / 6.0);
+        let thd = rates[4];
+        self.last_stage_friction = a_i[4];
         if !th.iter().chain(thd.iter()).all(|v| v.is_finite()) {
             return Err(DynamicsError::NonFinite("plant state"));
         }
-        Ok((th, thd))
+        Ok((th, thd, iterations))
+    }
+
+    /// The implicit stage `θ̇ = θ̇* + k a_I(θ, θ̇)` at the positions `theta`.
+    fn implicit_friction(
+        &self,
+        phase: Phase,
+        theta: &Vec5,
+        pred: &Vec5,
+        k: f64,
+        guess: &Vec5,
+    ) -> Result<(Vec5, usize), DynamicsError> {
+        if self.friction.is_none() {
+            return Ok((*pred, 0));
+        }
+        let d = self.model.mass_matrix(theta);
+        let j = (phase == Phase::Dsp).then(|| self.model.tip_jacobian(theta));
+        self.friction.implicit_stage(&d, j.as_ref(), pred, k, guess)
     }
 
     /// Advance by `h` under constant actuator torque `tau`. `liftoff_time` is
@@ -366,6 +400,7 @@ impl Plant {
         if self.state.phase == Phase::Dsp && t0 >= liftoff_time - 1e-9 {
             self.state.phase = Phase::Ssp;
             self.armed = false;
+            self.friction_accel = Vec5::zeros();
             events.push(PlantEvent::Liftoff {
                 t: t0,
                 step: self.state.step,
@@ -373,9 +408,10 @@ impl Plant {
             });
         }
         let s = self.state;
-        let (th1, thd1, substeps) = self
+        let (th1, thd1, iterations) = self
             .integrate(s.phase, t0, &s.theta, &s.thetadot, &torque, h)
             .map_err(wrap)?;
+        let carried = self.last_stage_friction;
         let mut touched: Option<f64> = None;
         let (mut th, mut thd) = (th1, thd1);
         if s.phase == Phase::Ssp {
@@ -402,7 +438,7 @@ impl Plant {
         self.state.t = touched.unwrap_or(t0 + h);
         self.state.theta = th;
         self.state.thetadot = thd;
-        self.update_outputs(&torque, s.phase, substeps)?;
+        self.update_outputs(&torque, s.phase, iterations)?;
         let (t1, lambda) = (self.state.t, self.outputs.lambda);
         if touched.is_none() && self.state.phase == Phase::Dsp && lambda[1] <= 0.0 {
             self.state.phase = Phase::Ssp;
@@ -413,6 +449,11 @@ impl Plant {
                 early: true,
             });
         }
+        self.friction_accel = if touched.is_none() && self.state.phase == s.phase {
+            carried
+        } else {
+            Vec5::zeros()
+        };
         Ok(events)
     }
 
@@ -492,7 +533,7 @@ impl Plant {
         &mut self,
         torque: &Vec5,
         integrated_phase: Phase,
-        substeps: usize,
+        friction_iterations: usize,
     ) -> Result<(), PlantError> {
         let (t1, th, thd, phase) = (
             self.state.t,
@@ -520,8 +561,11 @@ impl Plant {
             external,
             applied: *torque,
             integrated_phase,
-            substeps,
+            friction_iterations,
         };
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -459,10 +459,7 @@ impl Simulation {
                     }
                 };
                 let o = *self.plant.outputs();
-                self.stats.substeps += o.substeps;
-                if o.substeps > 1 {
-                    self.stats.stiff_steps += 1;
-                }
+                self.stats.friction_iterations += o.friction_iterations;
                 phase = o.integrated_phase;
                 switched = self.plant_events(events);
                 // at a touchdown the outputs were computed with the old torque

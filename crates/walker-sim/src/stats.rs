@@ -213,10 +213,9 @@ pub struct Summary {
     /// Section 9 holds that foot pinned through the impact; a negative value
     /// means a real foot would unload there (not counted as a violation).
     pub min_rear_impulse_at_impact_ns: Option<f64>,
-    /// Plant steps split into RK4 substeps because the friction was stiff.
-    pub stiff_plant_steps: usize,
-    /// Total RK4 substeps of the plant.
-    pub plant_substeps: usize,
+    /// Newton iterations of the plant's implicit friction stages, in total
+    /// (four stages per plant step; docs/plant.md).
+    pub friction_newton_iterations: usize,
     /// Mean SQP iterations per tick.
     pub mean_iterations: f64,
     /// Mean SQP iterations of the ticks that started warm (shifted previous
@@ -263,14 +262,12 @@ pub(crate) struct RunStats {
     pub step_length_errors: Vec<f64>,
     /// Failed re-phasings.
     pub rephase_failures: usize,
-    /// Plant steps split into substeps.
-    pub stiff_steps: usize,
     /// Measurements the control law refused as non-finite.
     pub bad_measurements: usize,
     /// Smallest vertical impulse on the old stance foot at an impact [N s].
     pub min_rear_impulse: f64,
-    /// RK4 substeps of all plant steps.
-    pub substeps: usize,
+    /// Newton iterations of the implicit friction stages of all plant steps.
+    pub friction_iterations: usize,
 }
 
 /// What the summary says of the run besides the statistics.
@@ -445,8 +442,7 @@ impl RunStats {
                 .min_rear_impulse
                 .is_finite()
                 .then_some(self.min_rear_impulse),
-            stiff_plant_steps: self.stiff_steps,
-            plant_substeps: self.substeps,
+            friction_newton_iterations: self.friction_iterations,
             mean_iterations: ti.mean_iterations,
             mean_iterations_warm_cold: ti.warm_cold,
             timing_ms: ti.phases,

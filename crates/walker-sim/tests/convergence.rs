@@ -17,10 +17,10 @@ fn run(dt: f64) -> RunResult {
         .run(|_, _| {})
 }
 
-// measured: RMS 0.0887 deg (1 ms) vs 0.0889 deg (0.1 ms), peak torques
-// within 0.01 %, touchdowns 1.01710 / 2.24302 s vs 1.01715 / 2.24307 s
-// (0.05 ms); 2180 of the 2243 plant steps of 1 ms are stiff (the trunk rate
-// stays near zero) and split into 9 substeps on average.
+// measured (ARS(4,4,3), friction implicit): RMS 0.08877 deg (1 ms) vs
+// 0.08888 deg (0.1 ms), peak torques within 0.009 %, touchdowns 1.017105 /
+// 2.243028 s vs 1.017150 / 2.243065 s (0.045 ms); 21 800 Newton
+// iterations for the 2243 plant steps of 1 ms (2.4 per implicit stage).
 #[test]
 fn the_paper_run_is_converged_in_the_plant_step() {
     let (coarse, fine) = std::thread::scope(|s| {
@@ -65,18 +65,16 @@ fn the_paper_run_is_converged_in_the_plant_step() {
             "touchdown at {x} s (1 ms) vs {y} s (0.1 ms)"
         );
     }
-    // the friction was stiff somewhere and the integrator subdivided it
-    assert!(a.stiff_plant_steps > 0 && a.plant_substeps > a.stiff_plant_steps);
+    // the implicit friction stages were solved (Newton ran)
+    assert!(a.friction_newton_iterations > 0 && b.friction_newton_iterations > 0);
     eprintln!(
-        "dt 1 ms: RMS {:.4} deg, peaks {:?}, touchdowns {ta:?}, {} stiff steps, {} substeps\n\
-         dt 0.1 ms: RMS {:.4} deg, peaks {:?}, touchdowns {tb:?}, {} stiff steps, {} substeps",
+        "dt 1 ms: RMS {:.5} deg, peaks {:?}, touchdowns {ta:?}, {} Newton iterations\n\
+         dt 0.1 ms: RMS {:.5} deg, peaks {:?}, touchdowns {tb:?}, {} Newton iterations",
         a.rms_tracking_error_deg_all,
         a.peak_torque_nm,
-        a.stiff_plant_steps,
-        a.plant_substeps,
+        a.friction_newton_iterations,
         b.rms_tracking_error_deg_all,
         b.peak_torque_nm,
-        b.stiff_plant_steps,
-        b.plant_substeps
+        b.friction_newton_iterations
     );
 }

@@ -54,23 +54,33 @@ fn ssp_plant(theta: Vec5, thetadot: Vec5, sim: &SimSettings) -> Plant {
     Plant::new(model(), state, no_friction(), Vec::new(), sim)
 }
 
-/// One classical RK4 step of the passive (zero torque, frictionless) SSP
-/// dynamics, the same scheme as the plant's.
-fn rk4_passive(m: &BipedModel, th: &Vec5, thd: &Vec5, h: f64) -> (Vec5, Vec5) {
+/// One step of the passive (zero torque, frictionless) SSP dynamics by the
+/// plant's scheme, written out independently: without friction ARS(4,4,3)
+/// is the explicit four-stage third-order method of its explicit tableau.
+fn explicit_ars_passive(m: &BipedModel, th: &Vec5, thd: &Vec5, h: f64) -> (Vec5, Vec5) {
+    const A: [[f64; 4]; 5] = [
+        [0.0; 4],
+        [0.5, 0.0, 0.0, 0.0],
+        [11.0 / 18.0, 1.0 / 18.0, 0.0, 0.0],
+        [5.0 / 6.0, -5.0 / 6.0, 0.5, 0.0],
+        [0.25, 1.75, 0.75, -1.75],
+    ];
     let mut d = BipedData::new(m);
     let zero = Vec5::zeros();
-    let mut acc = |p: &Vec5, v: &Vec5| m.forward_dynamics(&mut d, Phase::Ssp, p, v, &zero).unwrap();
-    let a1 = acc(th, thd);
-    let (p2, v2) = (th + thd * (0.5 * h), thd + a1 * (0.5 * h));
-    let a2 = acc(&p2, &v2);
-    let (p3, v3) = (th + v2 * (0.5 * h), thd + a2 * (0.5 * h));
-    let a3 = acc(&p3, &v3);
-    let (p4, v4) = (th + v3 * h, thd + a3 * h);
-    let a4 = acc(&p4, &v4);
-    (
-        th + (thd + (v2 + v3) * 2.0 + v4) * (h / 6.0),
-        thd + (a1 + (a2 + a3) * 2.0 + a4) * (h / 6.0),
-    )
+    let (mut p, mut v) = ([*th; 5], [*thd; 5]);
+    let mut a = [Vec5::zeros(); 4];
+    for i in 0..5 {
+        for j in 0..i {
+            p[i] += v[j] * (h * A[i][j]);
+            v[i] += a[j] * (h * A[i][j]);
+        }
+        if i < 4 {
+            a[i] = m
+                .forward_dynamics(&mut d, Phase::Ssp, &p[i], &v[i], &zero)
+                .unwrap();
+        }
+    }
+    (p[4], v[4])
 }
 
 /// Run a passive fall from mid swing with plant step `h` until the first
@@ -112,7 +122,7 @@ fn touchdown_is_located_inside_the_crossing_step_on_the_ground() {
     // the step that touched down started with the tip above the ground and
     // would have ended below it
     let y0 = m.points(&before.theta).tip[1];
-    let (th1, _) = rk4_passive(&m, &before.theta, &before.thetadot, h);
+    let (th1, _) = explicit_ars_passive(&m, &before.theta, &before.thetadot, h);
     let y1 = m.points(&th1).tip[1];
     assert!(y0 > 0.0 && y1 < 0.0, "tip {y0} -> {y1}");
     assert!(
@@ -141,8 +151,9 @@ fn touchdown_time_agrees_with_a_hundred_times_finer_integration() {
     };
     let coarse = t_of(1e-3);
     let fine = t_of(1e-5);
-    // measured: touchdown at 0.095677 s, |Δt| = 3.1e-11 s (RK4 at 1 ms is
-    // converged on this 0.1 s fall; the bisection stops at 1e-10 s). The
+    // measured: touchdown at 0.095677 s, |Δt| = 3.3e-10 s (ARS(4,4,3) at
+    // 1 ms is converged on this 0.1 s fall; the bisection stops at 1e-10 s;
+    // RK4 gave 3.1e-11 s). The
     // brief asked for 1e-4 s; asserted 1e-8 s.
     assert!(
         (coarse - fine).abs() < 1e-8,
@@ -166,7 +177,7 @@ fn impact_loses_exactly_the_plastic_impact_energy() {
         unreachable!()
     };
     // pre-impact state, integrated independently from the start of the step
-    let (th_m, thd_m) = rk4_passive(&m, &before.theta, &before.thetadot, t - before.t);
+    let (th_m, thd_m) = explicit_ars_passive(&m, &before.theta, &before.thetadot, t - before.t);
     // post-impact state in the old labels (T_switch is an involution)
     let th_p = switch_vector(&after.theta);
     let thd_p = switch_vector(&after.thetadot);
@@ -223,11 +234,12 @@ fn passive_single_support_conserves_energy() {
     }
     // measured: the robot collapses (KE up to 119 J in 0.3 s, E0 = 184.6 J
     // with the potential energy's zero at the stance foot); the total energy
-    // drifts by 4.3e-8 J, 2.3e-10 of E0
+    // drifts by 2.5e-5 J, 1.3e-7 of E0 (third-order ARS(4,4,3) at 1 ms;
+    // classical RK4 drifted 4.3e-8 J)
     let scale = e0.abs().max(ke_max);
     assert!(ke_max > 1.0, "not much of a fall: KE max {ke_max} J");
     assert!(
-        drift < 1e-9 * scale,
+        drift < 1e-6 * scale,
         "energy drift {drift:e} J over 0.3 s (E0 = {e0} J, KE max {ke_max} J)"
     );
 }
@@ -281,10 +293,11 @@ fn baumgarte_keeps_the_rear_foot_on_its_point_in_double_support() {
     let tip0 = m.points(&th).tip;
     // held exactly where the tip starts
     let (pos, _, vel, moved) = dsp_drift(tip0, [20.0, 20.0]);
-    // measured: |tip − foot| ≤ 3e-12 m, |J θ̇| ≤ 3e-11 m/s, joints move 0.34 rad
+    // measured: |tip − foot| ≤ 9.3e-10 m, |J θ̇| ≤ 1.9e-8 m/s, joints move
+    // 0.34 rad (third-order ARS(4,4,3) at 1 ms; RK4 gave 3e-12 m, 3e-11 m/s)
     assert!(moved > 0.1, "the robot hardly moved ({moved} rad)");
-    assert!(pos < 1e-9, "rear foot drifted {pos:e} m");
-    assert!(vel < 1e-8, "rear foot speed {vel:e} m/s");
+    assert!(pos < 1e-8, "rear foot drifted {pos:e} m");
+    assert!(vel < 1e-7, "rear foot speed {vel:e} m/s");
 
     // the simulator's start: the seed's tip is 1e-5 m above the ground and
     // the foot is held on the ground (y = 0); Baumgarte (α = β = 20 1/s,
