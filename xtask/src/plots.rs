@@ -112,7 +112,12 @@ impl<'a> Pair<'a> {
 
 const WITH: RGBColor = RGBColor(31, 119, 180);
 const WITHOUT: RGBColor = RGBColor(235, 120, 20);
-const REF: RGBColor = RGBColor(150, 150, 150);
+
+/// A light tint of a run's colour, for that run's reference.
+fn light(c: RGBColor) -> RGBColor {
+    let mix = |v: u8| (f64::from(v) + 0.6 * (255.0 - f64::from(v))).round() as u8;
+    RGBColor(mix(c.0), mix(c.1), mix(c.2))
+}
 const LIMIT: RGBColor = RGBColor(200, 30, 30);
 const TRUTH: RGBColor = RGBColor(20, 20, 20);
 const FONT: &str = "sans-serif";
@@ -553,26 +558,17 @@ fn scenario_tag(pair: &Pair) -> String {
     format!("scenario {}", pair.primary.scenario.name)
 }
 
-/// Joint angles with the reference (seed Fig. 2-3).
+/// Joint angles with the reference (seed Fig. 2-3). Each run is drawn over
+/// its own reference (re-phased at that run's touchdowns, which differ when
+/// the runs touch down at different times), a wide light line of the run's
+/// colour.
 fn joint_angles(pair: &Pair) -> Res<Figure> {
-    let runs = pair.runs();
-    let trace_set = |k: usize| {
-        let mut t = vec![Trace::new(
-            "reference θ_ref",
-            REF,
-            4,
-            by_step(&pair.longest().rows, |r| (r.t, deg(r.theta_ref[k]))),
-        )];
-        for &(run, c, l) in &runs {
-            t.push(Trace::new(
-                l,
-                c,
-                2,
-                by_step(&run.rows, |r| (r.t, deg(r.theta[k]))),
-            ));
-        }
-        t
-    };
+    let runs: Vec<(&[LogRow], RGBColor, &str)> = pair
+        .runs()
+        .into_iter()
+        .map(|(run, c, l)| (run.rows.as_slice(), c, l))
+        .collect();
+    let trace_set = |k: usize| angle_traces(&runs, k);
     let panels = five_panels(pair, &THETA_NAMES, "deg", trace_set, |_, _| {});
     let title = format!("Joint angles and reference ({})", scenario_tag(pair));
     let legend = legend_of(&trace_set(0), true);
@@ -583,16 +579,42 @@ fn joint_angles(pair: &Pair) -> Res<Figure> {
     })
 }
 
-/// Hip or swing-tip world path (seed Fig. 4-5).
+/// The traces of joint `k`: each run's own reference (wide, light), then
+/// each run's angles.
+fn angle_traces(runs: &[(&[LogRow], RGBColor, &str)], k: usize) -> Vec<Trace> {
+    let mut t = Vec::new();
+    for &(rows, c, l) in runs {
+        t.push(Trace::new(
+            &format!("reference θ_ref ({l})"),
+            light(c),
+            5,
+            by_step(rows, |r| (r.t, deg(r.theta_ref[k]))),
+        ));
+    }
+    for &(rows, c, l) in runs {
+        t.push(Trace::new(
+            l,
+            c,
+            2,
+            by_step(rows, |r| (r.t, deg(r.theta[k]))),
+        ));
+    }
+    t
+}
+
+/// Hip or swing-tip world path (seed Fig. 4-5), each run over its own
+/// (re-phased) reference.
 fn path(pair: &Pair, hip: bool) -> Res<Figure> {
     let mut traces = Vec::new();
     if let Ok(m) = BipedModel::new(pair.primary.scenario.model) {
-        traces.push(Trace::new(
-            "reference (FK of θ_ref)",
-            REF,
-            4,
-            by_step(&pair.longest().rows, |r| reference_point(&m, r, hip)),
-        ));
+        for (run, c, l) in pair.runs() {
+            traces.push(Trace::new(
+                &format!("reference, FK of θ_ref ({l})"),
+                light(c),
+                5,
+                by_step(&run.rows, |r| reference_point(&m, r, hip)),
+            ));
+        }
     }
     for (run, c, l) in pair.runs() {
         traces.push(Trace::new(
@@ -858,6 +880,30 @@ mod tests {
         let rows = crate::report::tests::synthetic_rows(&[true, true, false, false, true, true]);
         let iv = dsp_intervals(&rows);
         assert_eq!(iv, vec![(0.0, 0.02), (0.04, 0.05)]);
+    }
+
+    #[test]
+    fn each_run_is_drawn_over_its_own_reference() {
+        let a = crate::report::tests::synthetic_rows(&[true, false, false]);
+        let mut b = a.clone();
+        for (i, r) in b.iter_mut().enumerate() {
+            // re-phased differently: another reference
+            r.theta_ref[2] = 0.1 * (i as f64 + 1.0);
+        }
+        let runs = [
+            (a.as_slice(), WITHOUT, "without NDO"),
+            (b.as_slice(), WITH, "with NDO"),
+        ];
+        let t = angle_traces(&runs, 2);
+        assert_eq!(t.len(), 4);
+        let points = |tr: &Trace| tr.segs.concat();
+        let expect = |rows: &[LogRow]| -> Vec<(f64, f64)> {
+            rows.iter().map(|r| (r.t, deg(r.theta_ref[2]))).collect()
+        };
+        assert_eq!(points(&t[0]), expect(&a));
+        assert_eq!(points(&t[1]), expect(&b));
+        assert_ne!(points(&t[0]), points(&t[1]));
+        assert!(t[0].label.contains("without") && t[1].label.contains("with NDO"));
     }
 
     #[test]
