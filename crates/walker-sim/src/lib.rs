@@ -3,7 +3,8 @@
 //! The plant is the hybrid model of spec Sections 7–10 with its own ("true")
 //! parameters, joint friction (seed eq. 21, `T_f = 5 sgn(θ̇) + 0.6 θ̇` with the
 //! sign smoothed as `tanh(θ̇/ε)` inside the integrator) and pushes. Each
-//! sensor period (`simulation.dt`, RK4):
+//! plant step (`simulation.dt`; one step of the IMEX Runge–Kutta scheme
+//! ARS(4,4,3), the friction implicit: `plant` module, docs/plant.md):
 //!
 //! ```text
 //! τ = sat(τ_NMPC − R⁻ᵀ T̂_d)                       (seed eq. 19; τ_NMPC held over the control period)

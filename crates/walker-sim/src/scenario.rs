@@ -211,8 +211,8 @@ pub struct FallSettings {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimSettings {
-    /// Plant integration step [s] (the integrator subdivides it where the
-    /// smoothed Coulomb friction is stiff, see `docs/plant.md`).
+    /// Plant integration step [s] (one step of the implicit–explicit
+    /// scheme, the friction implicit, see `docs/plant.md`).
     pub dt: f64,
     /// Sensor and observer period [s], a whole multiple of `dt` dividing
     /// `control_period` (default: `dt`).

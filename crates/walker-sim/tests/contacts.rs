@@ -138,7 +138,7 @@ fn an_upward_push_lifts_the_stance_foot_and_the_run_ends_there() {
         cause.starts_with("stance foot lifted at t = 0.50"),
         "{cause}"
     );
-    // measured: "stance foot lifted at t = 0.5080 s: normal force -40.91 N
+    // measured: "stance foot lifted at t = 0.5080 s: normal force -40.36 N
     // <= 0 (violated for 3.0 ms, tolerance 2.0 ms)", the run ends at 0.510 s
     assert!(s.sim_time_s < 0.52, "ended at {} s", s.sim_time_s);
     assert!(s.contact_violations >= 1);
