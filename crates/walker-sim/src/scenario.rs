@@ -1,8 +1,11 @@
 //! Scenario files (RON): everything a run uses, explicit, validated before
 //! anything runs. Unknown keys are rejected (`deny_unknown_fields`).
 
+mod ron_path;
+mod validate;
+
 use crate::sensors::SensorSettings;
-use biped_model::{relative_angles, BipedModel, ModelParams};
+use biped_model::ModelParams;
 use ndo::ObserverSettings;
 use nmpc_core::NmpcSettings;
 use serde::{Deserialize, Serialize};
@@ -208,8 +211,8 @@ pub struct FallSettings {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimSettings {
-    /// Plant integration step [s] (the integrator subdivides it where the
-    /// smoothed Coulomb friction is stiff, see `docs/plant.md`).
+    /// Plant integration step [s] (one step of the implicit–explicit
+    /// scheme, the friction implicit, see `docs/plant.md`).
     pub dt: f64,
     /// Sensor and observer period [s], a whole multiple of `dt` dividing
     /// `control_period` (default: `dt`).
@@ -267,125 +270,6 @@ pub struct Scenario {
     pub sensors: Option<SensorSettings>,
 }
 
-fn pos(origin: &str, field: &str, v: f64) -> Result<(), ScenarioError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(
-            origin,
-            field,
-            format!("must be a finite number > 0, got {v}"),
-        ))
-    }
-}
-
-fn invalid(origin: &str, field: &str, reason: impl Into<String>) -> ScenarioError {
-    ScenarioError::Invalid {
-        origin: origin.to_string(),
-        field: field.to_string(),
-        reason: reason.into(),
-    }
-}
-
-/// The parser's message with the dotted path of the field at the error
-/// position: RON's own message names the field only for unknown and missing
-/// keys ("17:10-17:11: Expected integer" for `seed: "zero"`).
-fn parse_message(text: &str, e: &ron::error::SpannedError) -> String {
-    let path = field_path_at(text, e.span.start.line, e.span.start.col);
-    if path.is_empty() {
-        format!("{}: {}", e.span, e.code)
-    } else {
-        format!("{}: field `{path}`: {}", e.span, e.code)
-    }
-}
-
-/// The dotted path of the RON field whose value contains the position `line`,
-/// `col` (1-based, columns in characters): the keys (`name:`) of the enclosing
-/// brackets plus the key being read. Comments and strings are skipped; enum
-/// variant and struct names (identifiers not followed by `:`) are not keys.
-fn field_path_at(text: &str, line: usize, col: usize) -> String {
-    // byte offset of the position
-    let mut end = text.len();
-    let mut cur = 1;
-    let mut line_start = 0;
-    for (i, c) in text.char_indices() {
-        if cur == line {
-            line_start = i;
-            break;
-        }
-        if c == '\n' {
-            cur += 1;
-            line_start = i + 1;
-        }
-    }
-    if cur == line {
-        end = text[line_start..]
-            .char_indices()
-            .nth(col.saturating_sub(1))
-            .map_or(text.len(), |(i, _)| line_start + i);
-    }
-    let b = &text.as_bytes()[..end];
-    let mut stack: Vec<Option<String>> = Vec::new();
-    let mut pending: Option<String> = None;
-    let mut i = 0;
-    while i < b.len() {
-        let c = b[i];
-        match c {
-            b'/' if b.get(i + 1) == Some(&b'/') => {
-                while i < b.len() && b[i] != b'\n' {
-                    i += 1;
-                }
-            }
-            b'/' if b.get(i + 1) == Some(&b'*') => {
-                i += 2;
-                while i + 1 < b.len() && !(b[i] == b'*' && b[i + 1] == b'/') {
-                    i += 1;
-                }
-                i += 1;
-            }
-            b'"' => {
-                i += 1;
-                while i < b.len() && b[i] != b'"' {
-                    if b[i] == b'\\' {
-                        i += 1;
-                    }
-                    i += 1;
-                }
-            }
-            b'(' | b'[' | b'{' => stack.push(pending.take()),
-            b')' | b']' | b'}' => {
-                stack.pop();
-                pending = None;
-            }
-            b',' => pending = None,
-            c if c.is_ascii_alphabetic() || c == b'_' => {
-                let s = i;
-                while i < b.len() && (b[i].is_ascii_alphanumeric() || b[i] == b'_') {
-                    i += 1;
-                }
-                let mut j = i;
-                while j < b.len() && b[j].is_ascii_whitespace() {
-                    j += 1;
-                }
-                if b.get(j) == Some(&b':') {
-                    pending = Some(String::from_utf8_lossy(&b[s..i]).into_owned());
-                    i = j;
-                } else {
-                    continue;
-                }
-            }
-            _ => {}
-        }
-        i += 1;
-    }
-    stack
-        .into_iter()
-        .flatten()
-        .chain(pending)
-        .collect::<Vec<_>>()
-        .join(".")
-}
-
 impl Scenario {
     /// Parse and validate a scenario from RON text. `origin` names the source
     /// (the file name) in every error.
@@ -395,7 +279,7 @@ impl Scenario {
     pub fn from_ron(text: &str, origin: &str) -> Result<Self, ScenarioError> {
         let sc: Scenario = ron::from_str(text).map_err(|e| ScenarioError::Parse {
             origin: origin.to_string(),
-            message: parse_message(text, &e),
+            message: ron_path::parse_message(text, &e),
         })?;
         sc.validate(origin)?;
         Ok(sc)
@@ -416,197 +300,5 @@ impl Scenario {
     pub fn plant_params(&self) -> ModelParams {
         let m = self.plant.mismatch;
         self.model.scaled(m.trunk_mass, m.leg_mass, m.inertia)
-    }
-
-    /// Check every value and their consistency.
-    ///
-    /// # Errors
-    /// [`ScenarioError::Invalid`] naming the field.
-    pub fn validate(&self, origin: &str) -> Result<(), ScenarioError> {
-        let model =
-            BipedModel::new(self.model).map_err(|e| invalid(origin, "model", e.to_string()))?;
-        let mm = self.plant.mismatch;
-        pos(origin, "plant.mismatch.trunk_mass", mm.trunk_mass)?;
-        pos(origin, "plant.mismatch.leg_mass", mm.leg_mass)?;
-        pos(origin, "plant.mismatch.inertia", mm.inertia)?;
-        BipedModel::new(self.plant_params())
-            .map_err(|e| invalid(origin, "plant.mismatch", e.to_string()))?;
-        let f = self.plant.friction;
-        for (name, v) in [("coulomb", f.coulomb), ("viscous", f.viscous)] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(invalid(
-                    origin,
-                    &format!("plant.friction.{name}"),
-                    "must be >= 0",
-                ));
-            }
-        }
-        pos(origin, "plant.friction.smoothing", f.smoothing)?;
-        pos(origin, "plant.ground_friction", self.plant.ground_friction)?;
-        if let FootModel::Flat { heel, toe } = self.plant.foot {
-            for (name, v) in [("heel", heel), ("toe", toe)] {
-                if !(v.is_finite() && v >= 0.0) {
-                    return Err(invalid(
-                        origin,
-                        &format!("plant.foot.{name}"),
-                        format!("must be a finite length >= 0 m, got {v}"),
-                    ));
-                }
-            }
-            if heel + toe <= 0.0 {
-                return Err(invalid(
-                    origin,
-                    "plant.foot",
-                    format!("heel + toe must be > 0 m (a foot with a length), got {heel} + {toe}"),
-                ));
-            }
-        }
-        let tol = self.plant.contact.tolerance;
-        if !(tol.is_finite() && tol >= 0.0) {
-            return Err(invalid(
-                origin,
-                "plant.contact.tolerance",
-                format!("must be a finite duration >= 0 s, got {tol}"),
-            ));
-        }
-        for (i, p) in self.plant.pushes.iter().enumerate() {
-            if !p.force.iter().all(|v| v.is_finite()) || !p.start.is_finite() || p.start < 0.0 {
-                return Err(invalid(
-                    origin,
-                    &format!("plant.pushes[{i}]"),
-                    "force and start must be finite, start >= 0",
-                ));
-            }
-            pos(origin, &format!("plant.pushes[{i}].duration"), p.duration)?;
-        }
-        self.controller
-            .validate()
-            .map_err(|e| invalid(origin, "controller", e.to_string()))?;
-        self.observer
-            .settings
-            .validate()
-            .map_err(|e| invalid(origin, "observer.settings", e.to_string()))?;
-        let s = &self.simulation;
-        pos(origin, "simulation.dt", s.dt)?;
-        pos(origin, "simulation.control_period", s.control_period)?;
-        let ratio = s.control_period / s.dt;
-        if (ratio - ratio.round()).abs() > 1e-9 || ratio.round() < 1.0 {
-            return Err(invalid(
-                origin,
-                "simulation.control_period",
-                format!(
-                    "must be a whole multiple of simulation.dt ({} / {} = {ratio})",
-                    s.control_period, s.dt
-                ),
-            ));
-        }
-        if let Some(sp) = s.sensor_period {
-            pos(origin, "simulation.sensor_period", sp)?;
-            let r = sp / s.dt;
-            let c = s.control_period / sp;
-            if (r - r.round()).abs() > 1e-9 || r.round() < 1.0 {
-                return Err(invalid(
-                    origin,
-                    "simulation.sensor_period",
-                    format!(
-                        "must be a whole multiple of simulation.dt ({sp} / {} = {r})",
-                        s.dt
-                    ),
-                ));
-            }
-            if (c - c.round()).abs() > 1e-9 || c.round() < 1.0 {
-                return Err(invalid(
-                    origin,
-                    "simulation.sensor_period",
-                    format!(
-                        "must divide simulation.control_period ({} / {sp} = {c})",
-                        s.control_period
-                    ),
-                ));
-            }
-        }
-        if s.dt > 0.005 {
-            return Err(invalid(
-                origin,
-                "simulation.dt",
-                "must be at most 5 ms for the plant integrator",
-            ));
-        }
-        if let Some(sensors) = &self.sensors {
-            sensors.validate(origin, s.dt)?;
-        }
-        if !(s.max_overrun.is_finite() && s.max_overrun >= 0.0) {
-            return Err(invalid(origin, "simulation.max_overrun", "must be >= 0"));
-        }
-        if !s.baumgarte.iter().all(|v| v.is_finite() && *v >= 0.0) {
-            return Err(invalid(
-                origin,
-                "simulation.baumgarte",
-                "must be finite and >= 0",
-            ));
-        }
-        if !(s.touchdown_arm_height.is_finite() && s.touchdown_arm_height >= 0.0) {
-            return Err(invalid(
-                origin,
-                "simulation.touchdown_arm_height",
-                "must be >= 0",
-            ));
-        }
-        if s.touchdown_arm_height >= self.gait.clearance {
-            return Err(invalid(
-                origin,
-                "simulation.touchdown_arm_height",
-                format!(
-                    "{} m must be below the gait clearance {} m",
-                    s.touchdown_arm_height, self.gait.clearance
-                ),
-            ));
-        }
-        pos(
-            origin,
-            "simulation.fall.min_hip_height",
-            s.fall.min_hip_height,
-        )?;
-        pos(
-            origin,
-            "simulation.fall.max_trunk_angle",
-            s.fall.max_trunk_angle,
-        )?;
-        pos(
-            origin,
-            "simulation.fall.max_foot_penetration",
-            s.fall.max_foot_penetration,
-        )?;
-        // the gait and the initial state against the legs
-        self.gait
-            .validate(&model)
-            .map_err(|e| invalid(origin, "gait", e.to_string()))?;
-        let th = self.initial_state.theta();
-        let thd = self.initial_state.thetadot();
-        if !th.iter().chain(thd.iter()).all(|v| v.is_finite()) {
-            return Err(invalid(
-                origin,
-                "initial_state",
-                "all values must be finite",
-            ));
-        }
-        let q = relative_angles(&th);
-        let l = &self.controller.limits;
-        // (a soft group may start outside its range: its slack covers it)
-        for k in (0..5).filter(|&k| l.q_soft[k] == nmpc_core::Softness::Hard) {
-            if q[k] < l.q_min[k] - 1e-9 || q[k] > l.q_max[k] + 1e-9 {
-                return Err(invalid(
-                    origin,
-                    "initial_state.theta_deg",
-                    format!(
-                        "relative angle q{k} = {:.4} rad violates controller.limits [{}, {}]",
-                        q[k], l.q_min[k], l.q_max[k]
-                    ),
-                ));
-            }
-        }
-        traj_gen::Reference::new(&model, &self.gait, &self.initial_state)
-            .map_err(|e| invalid(origin, "gait/initial_state", e.to_string()))?;
-        Ok(())
     }
 }

@@ -94,10 +94,7 @@ impl Simulation {
                 }
             };
             let o = *self.plant.outputs();
-            self.stats.substeps += o.substeps;
-            if o.substeps > 1 {
-                self.stats.stiff_steps += 1;
-            }
+            self.stats.friction_iterations += o.friction_iterations;
             p.phase = o.integrated_phase;
             p.touchdown = self.plant_events(events);
             // at a touchdown the outputs were computed with the old torque
