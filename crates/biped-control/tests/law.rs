@@ -34,6 +34,7 @@ fn settings(feedback: bool, mode: SqpMode) -> LawSettings {
                 mode,
                 ..SqpSettings::default()
             }),
+            contact: Default::default(),
         },
         observer: ObserverSettings::paper(200.0),
         observer_feedback: feedback,

@@ -60,11 +60,14 @@ pub use controller::{
     torque_reference, ControlOutput, ControllerError, HorizonReference, NmpcController,
     Preparation, RefPoint, TickInput,
 };
-pub use ocp::{Ocp, OcpInstance, StageInstance, StageLinearization, StageSpec, OCP_SCHEMA};
+pub use ocp::{
+    Ocp, OcpInstance, StageInstance, StageLinearization, StageSpec, OCP_SCHEMA, OCP_SCHEMA_V1,
+};
 pub use qp::riccati_ipm::RiccatiBackend;
 pub use settings::{
-    HorizonSettings, IntegratorMethod, IntegratorSettings, Limits, NmpcSettings, SettingsError,
-    Softness, TorqueReference, WeightMatrix, Weights,
+    ContactConstraints, CopGroup, FrictionGroup, HorizonSettings, IntegratorMethod,
+    IntegratorSettings, Limits, NmpcSettings, NormalForceGroup, SettingsError, Softness,
+    TorqueReference, WeightMatrix, Weights,
 };
 pub use slsqp::SlsqpSettings;
 pub use sqp::{QpForm, SqpBackend, SqpMode, SqpSettings};

@@ -3,6 +3,7 @@
 //! docs/ocp-schema.md), and the conversions both ways.
 
 use super::{Ocp, StageSpec};
+use crate::settings::contact::ContactConstraints;
 use crate::settings::problem::{invalid, IntegratorSettings, Limits, SettingsError};
 use crate::Vec10;
 use biped_model::{BipedModel, Mat5, ModelParams, Phase, Vec5};
@@ -13,7 +14,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OcpInstance {
-    /// Schema tag, `"biped-nmpc/ocp/1"`.
+    /// Schema tag, `"biped-nmpc/ocp/2"` (files of `"biped-nmpc/ocp/1"`,
+    /// which have no `contact`, are read too).
     pub schema: String,
     /// Time of the tick [s].
     pub t0: f64,
@@ -38,6 +40,10 @@ pub struct OcpInstance {
     /// Optional initial guess of the torques (length Nc).
     #[serde(default)]
     pub initial_guess: Option<Vec<[f64; 5]>>,
+    /// Contact-force constraint groups (schema /2; absent in /1 = all off,
+    /// and not written when all off).
+    #[serde(default, skip_serializing_if = "ContactConstraints::is_off")]
+    pub contact: ContactConstraints,
 }
 
 /// One stage of an [`OcpInstance`].
@@ -52,18 +58,27 @@ pub struct StageInstance {
     pub theta_ref: [f64; 5],
 }
 
-/// Schema tag of [`OcpInstance`].
-pub const OCP_SCHEMA: &str = "biped-nmpc/ocp/1";
+/// Schema tag of [`OcpInstance`] (written).
+pub const OCP_SCHEMA: &str = "biped-nmpc/ocp/2";
+/// The previous schema tag, still read (no `contact` section).
+pub const OCP_SCHEMA_V1: &str = "biped-nmpc/ocp/1";
 
 fn mat_to_rows(m: &Mat5) -> [[f64; 5]; 5] {
     std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
 }
 
 impl Ocp {
-    /// The serializable form.
+    /// The serializable form: schema /2 with contact groups; without them
+    /// the instance is a valid /1 file and is tagged so (old readers still
+    /// read it, and its text is the one written before schema /2).
     pub fn to_instance(&self, initial_guess: Option<&[Vec5]>) -> OcpInstance {
         OcpInstance {
-            schema: OCP_SCHEMA.to_string(),
+            schema: if self.has_contact() {
+                OCP_SCHEMA
+            } else {
+                OCP_SCHEMA_V1
+            }
+            .to_string(),
             t0: self.t0,
             model: *self.model.params(),
             x0: std::array::from_fn(|k| self.x0[k]),
@@ -94,6 +109,7 @@ impl Ocp {
             },
             initial_guess: initial_guess
                 .map(|g| g.iter().map(|t| std::array::from_fn(|k| t[k])).collect()),
+            contact: self.contact,
         }
     }
 
@@ -103,12 +119,22 @@ impl Ocp {
     /// # Errors
     /// [`SettingsError`] naming the bad field.
     pub fn from_instance(inst: &OcpInstance) -> Result<Self, SettingsError> {
-        if inst.schema != OCP_SCHEMA {
+        if inst.schema != OCP_SCHEMA && inst.schema != OCP_SCHEMA_V1 {
             return Err(invalid(
                 "schema",
-                format!("expected \"{OCP_SCHEMA}\", got \"{}\"", inst.schema),
+                format!(
+                    "expected \"{OCP_SCHEMA}\" (or \"{OCP_SCHEMA_V1}\"), got \"{}\"",
+                    inst.schema
+                ),
             ));
         }
+        if inst.schema == OCP_SCHEMA_V1 && !inst.contact.is_off() {
+            return Err(invalid(
+                "contact",
+                format!("contact groups need schema \"{OCP_SCHEMA}\""),
+            ));
+        }
+        inst.contact.validate("contact")?;
         let model = BipedModel::new(inst.model).map_err(|e| invalid("model", e.to_string()))?;
         if inst.tau_ref.is_empty() {
             return Err(invalid("tau_ref", "needs Nc >= 1 entries"));
@@ -143,6 +169,7 @@ impl Ocp {
             tau_min: Vec5::from(inst.limits.tau_min),
             tau_max: Vec5::from(inst.limits.tau_max),
             q_soft: inst.limits.q_soft,
+            contact: inst.contact,
         };
         ocp.check().map_err(|e| invalid("instance", e))?;
         if let Some(g) = &inst.initial_guess {

@@ -27,15 +27,17 @@
 //! JSON form (docs/ocp-schema.md). `Ocp::from_settings` lives with the
 //! controller's settings (`crate::settings::nmpc`), above the backends.
 
+pub mod contact;
 pub mod instance;
 pub mod prediction;
 pub mod stage;
 pub mod violations;
 
-pub use instance::{OcpInstance, StageInstance, OCP_SCHEMA};
+pub use instance::{OcpInstance, StageInstance, OCP_SCHEMA, OCP_SCHEMA_V1};
 pub use stage::StageLinearization;
 pub use violations::Violation;
 
+use crate::settings::contact::ContactConstraints;
 use crate::settings::problem::{IntegratorSettings, Softness};
 use crate::Vec10;
 use biped_model::{relative_angles, BipedModel, Mat5, Phase, Vec5};
@@ -84,6 +86,8 @@ pub struct Ocp {
     pub tau_max: Vec5,
     /// Hard or soft, per relative-angle group.
     pub q_soft: [Softness; 5],
+    /// Contact-force constraint groups ([`contact`]; all off by default).
+    pub contact: ContactConstraints,
 }
 
 impl Ocp {
@@ -140,13 +144,29 @@ impl Ocp {
                 return Err("limits have a non-finite entry".into());
             }
         }
+        self.contact
+            .validate("contact")
+            .map_err(|e| e.to_string())?;
         Ok(())
     }
 
     /// Objective value at `(u, x_1..x_Np)`, including the penalty of the
-    /// soft limits at their best slack ([`Ocp::slack_penalty`]).
+    /// soft limits and soft contact groups at their best slack
+    /// ([`Ocp::penalty`]).
     pub fn cost(&self, u: &[Vec5], xs: &[Vec10]) -> f64 {
-        self.tracking_cost(u, xs) + self.slack_penalty(xs)
+        self.tracking_cost(u, xs) + self.penalty(u, xs)
+    }
+
+    /// Penalty of every soft group at its best slack: the relative-angle
+    /// groups ([`Ocp::slack_penalty`]) and the contact groups
+    /// ([`Ocp::contact_penalty`]).
+    pub fn penalty(&self, u: &[Vec5], xs: &[Vec10]) -> f64 {
+        let p = self.slack_penalty(xs);
+        if self.has_contact() {
+            p + self.contact_penalty(u, xs)
+        } else {
+            p
+        }
     }
 
     /// Objective without the soft-limit penalty (seed eq. 5).

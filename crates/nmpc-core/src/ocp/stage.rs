@@ -3,6 +3,7 @@
 //! Jacobian chained in front of the integrator's when the stage starts with a
 //! touchdown), and the rollout of the whole horizon.
 
+use super::contact::ContactLinearization;
 use super::prediction::{impact_switch, integrate, PredictionWorkspace};
 use super::Ocp;
 use crate::{Mat10, Mat10x5, Vec10};
@@ -17,6 +18,9 @@ pub struct StageLinearization {
     pub a: Mat10,
     /// `∂Φ_j/∂τ`.
     pub b: Mat10x5,
+    /// The contact rows at the stage's start and their gradients (zero
+    /// without contact groups).
+    pub contact: ContactLinearization,
 }
 
 impl Default for StageLinearization {
@@ -25,6 +29,7 @@ impl Default for StageLinearization {
             x_next: Vec10::zeros(),
             a: Mat10::zeros(),
             b: Mat10x5::zeros(),
+            contact: ContactLinearization::default(),
         }
     }
 }
@@ -59,7 +64,8 @@ impl Ocp {
         )
     }
 
-    /// Evaluate and linearize stage `j` at `(x, u)`.
+    /// Evaluate and linearize stage `j` at `(x, u)`, with its contact rows
+    /// when the problem has contact groups.
     ///
     /// # Errors
     /// [`DynamicsError`] from the model.
@@ -71,6 +77,9 @@ impl Ocp {
         u: &Vec5,
         out: &mut StageLinearization,
     ) -> Result<(), DynamicsError> {
+        if self.has_contact() {
+            self.contact_rows(ws, j, x, u, true, &mut out.contact)?;
+        }
         let s = &self.stages[j];
         if s.impact_at_start {
             let mut d = Mat10::zeros();

@@ -3,6 +3,7 @@
 //! `Φ_j(x_j) − x_{j+1}`, the dynamics; the soft groups' slacks separately.
 //! Only the five worst are named, so no scan allocates per constraint.
 
+use super::contact::{slot_applies, SlotVec, SLOTS, SLOT_INFO};
 use super::prediction::split;
 use super::Ocp;
 use crate::Vec10;
@@ -31,6 +32,59 @@ impl Ocp {
             }
         }
         (worst.max, worst.named(" slack"))
+    }
+
+    /// Slacks of every soft group (relative angles and contact) at
+    /// `(u, xs)`: (largest, worst five by name, e.g. `normal force slack,
+    /// stage 2`). A contact group's slack is named by its largest row.
+    pub fn all_slacks(&self, u: &[Vec5], xs: &[Vec10]) -> (f64, Vec<Violation>) {
+        let mut worst = Worst::default();
+        for (j, x) in xs.iter().enumerate() {
+            let q = relative_angles(&split(x).0);
+            for (k, _, _) in self.soft_groups() {
+                worst.push(q[k] - self.q_max[k], 2, j + 1, k);
+                worst.push(self.q_min[k] - q[k], 3, j + 1, k);
+            }
+        }
+        if self.soft_contact_groups().next().is_some() {
+            match self.contact_scan(u, xs) {
+                Some(rows) => {
+                    for (j, r) in rows.iter().enumerate() {
+                        for (g, _, _) in self.soft_contact_groups() {
+                            self.push_contact(&mut worst, j, r, |gg| gg == g);
+                        }
+                    }
+                }
+                None => worst.push(f64::NAN, 5, 0, 0),
+            }
+        }
+        (worst.max, worst.named(" slack"))
+    }
+
+    /// Push the applicable rows of stage `j` whose group passes `keep`.
+    fn push_contact(&self, worst: &mut Worst, j: usize, r: &SlotVec, keep: impl Fn(usize) -> bool) {
+        let phase = self.stages[j].phase;
+        for s in 0..SLOTS {
+            if keep(SLOT_INFO[s].0) && slot_applies(&self.contact, phase, s) {
+                worst.push(r[s], 5, j, s);
+            }
+        }
+    }
+
+    /// The hard contact rows' violations pushed into `worst` (a model
+    /// failure counts as an infinite violation).
+    fn contact_violations(&self, u: &[Vec5], xs: &[Vec10], worst: &mut Worst) {
+        if !(0..3).any(|g| self.contact_hard(g)) {
+            return;
+        }
+        match self.contact_scan(u, xs) {
+            Some(rows) => {
+                for (j, r) in rows.iter().enumerate() {
+                    self.push_contact(worst, j, r, |g| self.contact_hard(g));
+                }
+            }
+            None => worst.push(f64::NAN, 5, 0, 0),
+        }
     }
 
     /// Violations of the limits at `(u, x)`, as (largest, worst five by name).
@@ -65,6 +119,7 @@ impl Ocp {
                 }
             }
         }
+        self.contact_violations(u, xs, &mut worst);
         (worst.max, worst.named(""))
     }
 
@@ -98,6 +153,7 @@ impl Ocp {
                 }
             }
         }
+        upd(self.contact_hard_violation(u, xs).1);
         max
     }
 }
@@ -107,7 +163,7 @@ impl Ocp {
 #[derive(Default)]
 struct Worst {
     /// (amount, kind, stage, component); kind 0 tau upper, 1 tau lower,
-    /// 2 q upper, 3 q lower, 4 dynamics.
+    /// 2 q upper, 3 q lower, 4 dynamics, 5 contact (component: the slot).
     rows: [(f64, u8, usize, usize); 5],
     max: f64,
 }
@@ -138,6 +194,7 @@ impl Worst {
                     1 => format!("tau{} lower, stage {stage}", k + 1),
                     2 => format!("q{k} upper{suffix}, stage {stage}"),
                     3 => format!("q{k} lower{suffix}, stage {stage}"),
+                    5 => format!("{}{suffix}, stage {stage}", SLOT_INFO[k].2),
                     _ => format!("dynamics x{}, stage {stage}", k + 1),
                 },
                 amount,

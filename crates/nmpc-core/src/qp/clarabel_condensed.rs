@@ -289,7 +289,7 @@ impl CondensedQp {
             }
             step.dx[node - 1] = dxn;
         }
-        let l = QpLayout { np, nc, ns: 0 };
+        let l = QpLayout::plain(np, nc, 0);
         step.y.clear();
         step.y.resize(l.m(), 0.0);
         let (q_u, q_l) = (l.q_upper(), l.q_lower());

@@ -29,8 +29,10 @@
 use super::clarabel::{clarabel_outcome, run_clarabel};
 use super::layout::R_ENTRIES;
 use super::{QpData, QpLayout, QpOutcome, QpStep, QpSubsolver};
+use crate::ocp::contact::{SLOTS, SLOT_INFO};
 use crate::ocp::prediction::split;
 use crate::ocp::{Ocp, StageLinearization};
+use crate::settings::contact::ContactConstraints;
 use crate::sqp::core::SqpCore;
 use crate::sqp::settings::SqpSettings;
 use crate::{Vec10, Vec5};
@@ -49,6 +51,12 @@ struct MsQp {
     layout: QpLayout,
     /// soft groups as (k, l1, l2)
     soft: Vec<(usize, f64, f64)>,
+    /// the contact groups the pattern was built for
+    contact: ContactConstraints,
+    /// contact slots of the enabled groups (the first `layout.nr`)
+    slots: [usize; SLOTS],
+    /// soft contact groups as (g, l1, l2)
+    soft_c: Vec<(usize, f64, f64)>,
     p: CscMatrix<f64>,
     a: CscMatrix<f64>,
     q: Vec<f64>,
@@ -76,10 +84,13 @@ impl MsQp {
     fn new(ocp: &Ocp, reg: f64) -> Self {
         let layout = QpLayout::of(ocp);
         let (n, m) = (layout.n(), layout.m());
-        let (me, ns, np) = (layout.dyn_rows(), layout.ns, layout.np);
+        let (me, ns, np) = (layout.dyn_rows(), layout.ns + layout.nsc, layout.np);
         let mut qp = MsQp {
             layout,
             soft: ocp.soft_groups().collect(),
+            contact: ocp.contact,
+            slots: ocp.contact_slots().0,
+            soft_c: ocp.soft_contact_groups().collect(),
             p: CscMatrix::new(n, n, vec![0; n + 1], vec![], vec![]),
             a: CscMatrix::new(m, n, vec![0; n + 1], vec![], vec![]),
             q: vec![0.0; n],
@@ -142,6 +153,14 @@ impl MsQp {
                 p.colptr.push(p.rowval.len());
             }
         }
+        let (off_c, nsc) = (l.xi_c_col(), l.nsc);
+        for j in 0..l.np {
+            for (g, &(_, _, l2)) in self.soft_c.iter().enumerate() {
+                p.rowval.push(off_c + nsc * j + g);
+                p.nzval.push(2.0 * l2 + reg.max(1e-12));
+                p.colptr.push(p.rowval.len());
+            }
+        }
     }
 
     /// Constraint matrix A (pattern and values) from the stage linearizations.
@@ -154,6 +173,7 @@ impl MsQp {
         a.nzval.clear();
         a.colptr.push(0);
         let (q_u, q_l, t_u, t_l) = (l.q_upper(), l.q_lower(), l.tau_upper(), l.tau_lower());
+        let (nr, c_rows) = (l.nr, l.contact_rows());
         for i in 0..nc {
             let stages = if i + 1 < nc { i..i + 1 } else { i..np };
             for c in 0..5 {
@@ -168,6 +188,12 @@ impl MsQp {
                 a.nzval.push(1.0);
                 a.rowval.push(t_l + 5 * i + c);
                 a.nzval.push(-1.0);
+                for j in stages.clone() {
+                    for r in 0..nr {
+                        a.rowval.push(c_rows + nr * j + r);
+                        a.nzval.push(lin[j].contact.gu[(self.slots[r], c)]);
+                    }
+                }
                 a.colptr.push(a.rowval.len());
             }
         }
@@ -191,6 +217,12 @@ impl MsQp {
                         a.nzval.push(-v);
                     }
                 }
+                if node < np {
+                    for r in 0..nr {
+                        a.rowval.push(c_rows + nr * node + r);
+                        a.nzval.push(lin[node].contact.gx[(self.slots[r], c)]);
+                    }
+                }
                 a.colptr.push(a.rowval.len());
             }
         }
@@ -206,10 +238,37 @@ impl MsQp {
                 a.colptr.push(a.rowval.len());
             }
         }
+        self.fill_a_contact_slacks();
+    }
+
+    /// The contact slack columns: `−1` on the rows of their group at their
+    /// stage and on their own `ξc ≥ 0` row.
+    fn fill_a_contact_slacks(&mut self) {
+        let l = self.layout;
+        let (nr, nsc, c_rows, sc_rows) = (l.nr, l.nsc, l.contact_rows(), l.xi_c_rows());
+        let a = &mut self.a;
+        for j in 0..l.np {
+            for (gi, &(g, _, _)) in self.soft_c.iter().enumerate() {
+                for r in 0..nr {
+                    if SLOT_INFO[self.slots[r]].0 == g {
+                        a.rowval.push(c_rows + nr * j + r);
+                        a.nzval.push(-1.0);
+                    }
+                }
+                a.rowval.push(sc_rows + nsc * j + gi);
+                a.nzval.push(-1.0);
+                a.colptr.push(a.rowval.len());
+            }
+        }
     }
 
     /// Linear term q and right-hand side b.
-    fn fill_vectors(&mut self, ocp: &Ocp, u: &[Vec5], x: &[Vec10], gaps: &[Vec10]) {
+    fn fill_vectors(
+        &mut self,
+        ocp: &Ocp,
+        (u, x, gaps): (&[Vec5], &[Vec10], &[Vec10]),
+        lin: &[StageLinearization],
+    ) {
         let l = self.layout;
         let (np, nc) = (l.np, l.nc);
         let (q_u, q_l, t_u, t_l) = (l.q_upper(), l.q_lower(), l.tau_upper(), l.tau_lower());
@@ -240,6 +299,17 @@ impl MsQp {
             for (g, &(_, l1, _)) in self.soft.iter().enumerate() {
                 self.q[off_s + ns * j + g] = l1;
                 self.b[s_rows + ns * j + g] = 0.0;
+            }
+        }
+        let (nr, c_rows) = (l.nr, l.contact_rows());
+        let (nsc, off_c, sc_rows) = (l.nsc, l.xi_c_col(), l.xi_c_rows());
+        for j in 0..np {
+            for r in 0..nr {
+                self.b[c_rows + nr * j + r] = -lin[j].contact.g[self.slots[r]];
+            }
+            for (g, &(_, l1, _)) in self.soft_c.iter().enumerate() {
+                self.q[off_c + nsc * j + g] = l1;
+                self.b[sc_rows + nsc * j + g] = 0.0;
             }
         }
     }
@@ -366,6 +436,12 @@ impl MsQp {
                 step.y[s_rows + ns * j + g] = l1;
             }
         }
+        let (nsc, sc_rows) = (l.nsc, l.xi_c_rows());
+        for j in 0..l.np {
+            for (g, &(_, l1, _)) in self.soft_c.iter().enumerate() {
+                step.y[sc_rows + nsc * j + g] = l1;
+            }
+        }
     }
 }
 
@@ -413,12 +489,17 @@ impl QpSubsolver for ClarabelQp {
         true
     }
 
+    fn supports_contact(&self) -> bool {
+        true
+    }
+
     fn ensure(&mut self, ocp: &Ocp, settings: &SqpSettings) {
         let rebuild = match &self.qp {
             Some(q) => {
                 q.layout.np != ocp.np()
                     || q.layout.nc != ocp.nc()
                     || !q.soft.iter().copied().eq(ocp.soft_groups())
+                    || q.contact != ocp.contact
             }
             None => true,
         };
@@ -446,7 +527,7 @@ impl QpSubsolver for ClarabelQp {
     fn solve_qp(&mut self, d: &QpData, step: &mut QpStep) -> QpOutcome {
         let (ocp, s) = (d.ocp, d.settings);
         let qp = self.qp.as_mut().expect("ensure() before solve_qp()");
-        qp.fill_vectors(ocp, d.u, d.x, d.gaps);
+        qp.fill_vectors(ocp, (d.u, d.x, d.gaps), d.lin);
         qp.fill_a(ocp, d.lin);
         self.iters = 0;
         if s.qp_equality_shortcut {

@@ -1,12 +1,18 @@
 //! [`QpLayout`]: where every variable and row of the SQP's QP sits.
 //!
-//! Columns `z = (Δτ_0..Δτ_{Nc−1}, Δx_1..Δx_Np, ξ)`: `5 Nc` torque steps, `10 Np`
-//! state steps, then `ns` slacks per node (node-major, `ns` soft groups).
-//! Rows, with their multipliers `y` in the same order:
+//! Columns `z = (Δτ_0..Δτ_{Nc−1}, Δx_1..Δx_Np, ξ, ξc)`: `5 Nc` torque steps,
+//! `10 Np` state steps, `ns` slacks per node (node-major, `ns` soft groups),
+//! then `nsc` contact slacks per stage (stage-major, `nsc` soft contact
+//! groups). Rows, with their multipliers `y` in the same order:
 //!
 //! ```text
-//! [ dynamics 10Np | q upper 5Np | q lower 5Np | τ upper 5Nc | τ lower 5Nc | ξ ≥ 0 ns·Np ]
+//! [ dynamics 10Np | q upper 5Np | q lower 5Np | τ upper 5Nc | τ lower 5Nc | ξ ≥ 0 ns·Np
+//!   | contact nr·Np | ξc ≥ 0 nsc·Np ]
 //! ```
+//!
+//! where `nr` is the number of contact row slots of the enabled groups
+//! ([`crate::ocp::contact`]), stage-major. Without contact groups
+//! (`nr = nsc = 0`) the layout is the one without them.
 //!
 //! Every subsolver returns its multipliers in this layout (the condensed form
 //! without the slack rows), and the SQP core reads them in it; the sparse
@@ -38,6 +44,10 @@ pub struct QpLayout {
     pub nc: usize,
     /// Number of soft groups (slacks per node).
     pub ns: usize,
+    /// Contact rows per stage.
+    pub nr: usize,
+    /// Soft contact groups (contact slacks per stage).
+    pub nsc: usize,
 }
 
 impl QpLayout {
@@ -47,17 +57,45 @@ impl QpLayout {
             np: ocp.np(),
             nc: ocp.nc(),
             ns: ocp.n_soft(),
+            nr: ocp.contact_slots().1,
+            nsc: ocp.soft_contact_groups().count(),
+        }
+    }
+
+    /// A layout without contact groups.
+    pub fn plain(np: usize, nc: usize, ns: usize) -> Self {
+        Self {
+            np,
+            nc,
+            ns,
+            nr: 0,
+            nsc: 0,
         }
     }
 
     /// Number of variables (columns).
     pub fn n(&self) -> usize {
-        5 * self.nc + 10 * self.np + self.ns * self.np
+        5 * self.nc + 10 * self.np + (self.ns + self.nsc) * self.np
     }
 
     /// Number of rows (and multipliers).
     pub fn m(&self) -> usize {
-        20 * self.np + 10 * self.nc + self.ns * self.np
+        20 * self.np + 10 * self.nc + (self.ns + self.nr + self.nsc) * self.np
+    }
+
+    /// First contact-slack column.
+    pub fn xi_c_col(&self) -> usize {
+        self.xi_col() + self.ns * self.np
+    }
+
+    /// First contact row.
+    pub fn contact_rows(&self) -> usize {
+        self.xi_rows() + self.ns * self.np
+    }
+
+    /// First row of `ξc ≥ 0`.
+    pub fn xi_c_rows(&self) -> usize {
+        self.contact_rows() + self.nr * self.np
     }
 
     /// First column of `Δx_1` (= number of torque columns).
@@ -111,15 +149,20 @@ mod tests {
             np: 7,
             nc: 3,
             ns: 2,
+            nr: 4,
+            nsc: 1,
         };
         assert_eq!(l.x_col(), 15);
         assert_eq!(l.xi_col(), 15 + 70);
-        assert_eq!(l.n(), l.xi_col() + 2 * 7);
         assert_eq!(l.q_upper(), l.dyn_rows());
         assert_eq!(l.q_lower(), l.q_upper() + 5 * 7);
         assert_eq!(l.tau_upper(), l.q_lower() + 5 * 7);
         assert_eq!(l.tau_lower(), l.tau_upper() + 5 * 3);
         assert_eq!(l.xi_rows(), l.tau_lower() + 5 * 3);
-        assert_eq!(l.m(), l.xi_rows() + 2 * 7);
+        assert_eq!(l.contact_rows(), l.xi_rows() + 2 * 7);
+        assert_eq!(l.xi_c_rows(), l.contact_rows() + 4 * 7);
+        assert_eq!(l.m(), l.xi_c_rows() + 7);
+        assert_eq!(l.xi_c_col(), l.xi_col() + 2 * 7);
+        assert_eq!(l.n(), l.xi_c_col() + 7);
     }
 }

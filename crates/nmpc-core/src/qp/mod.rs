@@ -69,6 +69,11 @@ pub trait QpSubsolver {
     fn supports_soft(&self) -> bool {
         false
     }
+    /// Does this subsolver handle contact rows ([`Ocp::contact`])? Default
+    /// no: the SQP then refuses a problem with contact groups.
+    fn supports_contact(&self) -> bool {
+        false
+    }
     /// Prepare for a problem of this size and these weights.
     fn ensure(&mut self, ocp: &Ocp, settings: &SqpSettings);
     /// Solve one QP.

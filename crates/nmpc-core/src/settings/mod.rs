@@ -6,9 +6,11 @@
 //! ([`NmpcSettings`], which also names the backend). The crate's modules
 //! import the layer they need, so no backend depends on the backend choice.
 
+pub mod contact;
 pub mod nmpc;
 pub mod problem;
 
+pub use contact::{ContactConstraints, CopGroup, FrictionGroup, NormalForceGroup};
 pub use nmpc::NmpcSettings;
 pub use problem::{
     HorizonSettings, IntegratorMethod, IntegratorSettings, Limits, SettingsError, Softness,

@@ -4,6 +4,7 @@
 //! define. This file sits above the backends (it names the backend choice),
 //! so the problem modules never import it.
 
+use super::contact::ContactConstraints;
 use super::problem::{
     invalid, HorizonSettings, IntegratorSettings, Limits, SettingsError, TorqueReference, Weights,
 };
@@ -30,6 +31,10 @@ pub struct NmpcSettings {
     pub limits: Limits,
     /// Optimizer backend and its settings.
     pub solver: BackendSettings,
+    /// Contact-force constraint groups (scenario `controller.contact`; all
+    /// off by default, and then not written out).
+    #[serde(default, skip_serializing_if = "ContactConstraints::is_off")]
+    pub contact: ContactConstraints,
 }
 
 impl NmpcSettings {
@@ -63,6 +68,7 @@ impl NmpcSettings {
         self.weights.w1.validate("weights.w1", true)?;
         self.weights.w2.validate("weights.w2", false)?;
         self.limits.validate("limits")?;
+        self.contact.validate("contact")?;
         if let BackendSettings::Sqp(sq) = &self.solver {
             if sq.qp_form == QpForm::Condensed
                 && self.limits.q_soft.iter().any(|s| s.penalty().is_some())
@@ -104,6 +110,7 @@ impl Ocp {
             tau_min: Vec5::from(l.tau_min),
             tau_max: Vec5::from(l.tau_max),
             q_soft: l.q_soft,
+            contact: settings.contact,
         }
     }
 }

@@ -333,8 +333,8 @@ impl<Q: QpSubsolver> SqpCore<Q> {
         report.function_evals = run.evals;
         report.times = times;
         report.worst_violations = worst;
-        if ocp.has_soft() {
-            let (max_slack, worst_slacks) = ocp.slacks(&it.x);
+        if ocp.has_soft() || ocp.soft_contact_groups().next().is_some() {
+            let (max_slack, worst_slacks) = ocp.all_slacks(&it.u, &it.x);
             report.max_slack = max_slack;
             report.worst_slacks = worst_slacks;
         }
@@ -399,6 +399,12 @@ impl<Q: QpSubsolver> OptimizerBackend for SqpCore<Q> {
         if ocp.has_soft() && !self.qp.supports_soft() {
             return Err(SolveError::InvalidProblem(format!(
                 "this QP form of `{}` does not support soft limits (limits.q_soft)",
+                self.qp.backend_name()
+            )));
+        }
+        if ocp.has_contact() && !self.qp.supports_contact() {
+            return Err(SolveError::InvalidProblem(format!(
+                "this QP form of `{}` does not support contact constraints (contact)",
                 self.qp.backend_name()
             )));
         }

@@ -14,6 +14,7 @@
 //! bounded by convexity as `P_QP(ξ) − P(z)`.
 
 use crate::backend::all_finite;
+use crate::ocp::contact::SLOT_INFO;
 use crate::ocp::prediction::{split, PredictionWorkspace};
 use crate::ocp::{Ocp, StageLinearization};
 use crate::qp::layout::R_ENTRIES;
@@ -46,6 +47,11 @@ pub(crate) fn kkt_measures(
         for c in 0..5 {
             g[c] += y[t_u + 5 * i + c] - y[t_l + 5 * i + c];
         }
+        if l.nr > 0 {
+            for j in (0..np).filter(|&j| ocp.input_index(j) == i) {
+                g += contact_gradient(ocp, &l, &lin[j], y, j).1;
+            }
+        }
         res = res.max(g.amax());
     }
     for node in 1..=np {
@@ -61,14 +67,18 @@ pub(crate) fn kkt_measures(
         for &(k, c, v) in R_ENTRIES.iter() {
             g[c] += v * (y[q_u + 5 * j + k] - y[q_l + 5 * j + k]);
         }
+        if l.nr > 0 && node < np {
+            g += contact_gradient(ocp, &l, &lin[node], y, node).0;
+        }
         res = res.max(g.amax());
     }
     // IPOPT's scaling s_d over the multipliers, without those of `ξ ≥ 0`
     // (eliminated below; they equal l1 wherever a soft limit is inactive and
     // would loosen the tolerances by the penalty's size)
+    let y_c = &y[l.contact_rows()..l.xi_c_rows()];
     let y_rows = &y[..l.xi_rows()];
-    let m = y_rows.len().max(1) as f64;
-    let y1: f64 = y_rows.iter().map(|v| v.abs()).sum();
+    let m = (y_rows.len() + y_c.len()).max(1) as f64;
+    let y1: f64 = y_rows.iter().chain(y_c).map(|v| v.abs()).sum();
     let sd = (100.0f64).max(y1 / m) / 100.0;
     // per node: soft groups' stationarity in ξ, l1 + 2 l2 ξ − y_up − y_lo −
     // y_ξ = 0 with y_ξ ≥ 0, y_ξ ξ = 0, at the best slack ξ = excess(q). The
@@ -102,7 +112,65 @@ pub(crate) fn kkt_measures(
             compl = compl.max((y[t_l + 5 * i + c] * (u[i][c] - ocp.tau_min[c]).max(0.0)).abs());
         }
     }
+    if l.nr > 0 {
+        contact_measures(ocp, &l, lin, y, &mut res, &mut compl);
+    }
     (res / sd, compl / sd)
+}
+
+/// `(gxᵀ y_c, guᵀ y_c)`: the contact rows' part of the stationarity of
+/// stage `j`'s start node and torque.
+fn contact_gradient(
+    ocp: &Ocp,
+    l: &QpLayout,
+    lin: &StageLinearization,
+    y: &[f64],
+    j: usize,
+) -> (Vec10, Vec5) {
+    let slots = ocp.contact_slots().0;
+    let (mut gx, mut gu) = (Vec10::zeros(), Vec5::zeros());
+    for (r, &s) in slots.iter().enumerate().take(l.nr) {
+        let yr = y[l.contact_rows() + l.nr * j + r];
+        gx += lin.contact.gx.row(s).transpose() * yr;
+        gu += lin.contact.gu.row(s).transpose() * yr;
+    }
+    (gx, gu)
+}
+
+/// The contact rows' ξ-stationarity (soft groups, at the best slack, the
+/// multiplier of `ξc ≥ 0` eliminated as for the q groups) into `res` and
+/// their complementarity `y_r · (ξ_g − g_r)` into `compl`.
+fn contact_measures(
+    ocp: &Ocp,
+    l: &QpLayout,
+    lin: &[StageLinearization],
+    y: &[f64],
+    res: &mut f64,
+    compl: &mut f64,
+) {
+    let slots = ocp.contact_slots().0;
+    for j in 0..l.np {
+        let rows = &lin[j].contact.g;
+        let base = l.contact_rows() + l.nr * j;
+        let mut xi = [0.0f64; 3];
+        for (g, l1, l2) in ocp.soft_contact_groups() {
+            xi[g] = ocp.contact_excess(j, g, rows);
+            let ysum: f64 = (0..l.nr)
+                .filter(|&r| SLOT_INFO[slots[r]].0 == g)
+                .map(|r| y[base + r])
+                .sum();
+            let rest = l1 + 2.0 * l2 * xi[g] - ysum;
+            *res = res.max(if xi[g] > 0.0 {
+                rest.abs()
+            } else {
+                (-rest).max(0.0)
+            });
+        }
+        for (r, &s) in slots.iter().enumerate().take(l.nr) {
+            let g = SLOT_INFO[s].0;
+            *compl = compl.max((y[base + r] * (xi[g] - rows[s]).max(0.0)).abs());
+        }
+    }
 }
 
 /// L1 infeasibility: defects and bound violations (hard limits only; the
@@ -124,20 +192,32 @@ pub(crate) fn infeasibility_l1(ocp: &Ocp, u: &[Vec5], x: &[Vec10], gaps: &[Vec10
             s += (q[k] - ocp.q_max[k]).max(0.0) + (ocp.q_min[k] - q[k]).max(0.0);
         }
     }
+    if ocp.has_contact() {
+        s += ocp.contact_hard_violation(u, x).0;
+    }
     s
 }
 
-/// Penalty `Σ l1 ξ + l2 ξ²` of the QP's slacks (layout of [`QpStep::xi`]).
+/// Penalty `Σ l1 ξ + l2 ξ²` of the QP's slacks (layout of [`QpStep::xi`]:
+/// `ns` per node, then `nsc` contact slacks per stage).
 pub(crate) fn qp_slack_penalty(ocp: &Ocp, xi: &[f64]) -> f64 {
-    let ns = ocp.n_soft();
-    if ns == 0 {
-        return 0.0;
-    }
+    let (ns, np) = (ocp.n_soft(), ocp.np());
+    let nsc = ocp.soft_contact_groups().count();
     let mut c = 0.0;
-    for row in xi.chunks(ns) {
-        for (g, (_, l1, l2)) in ocp.soft_groups().enumerate() {
-            let v = row[g].max(0.0);
-            c += l1 * v + l2 * v * v;
+    if ns > 0 {
+        for row in xi[..ns * np].chunks(ns) {
+            for (g, (_, l1, l2)) in ocp.soft_groups().enumerate() {
+                let v = row[g].max(0.0);
+                c += l1 * v + l2 * v * v;
+            }
+        }
+    }
+    if nsc > 0 {
+        for row in xi[ns * np..].chunks(nsc) {
+            for (g, (_, l1, l2)) in ocp.soft_contact_groups().enumerate() {
+                let v = row[g].max(0.0);
+                c += l1 * v + l2 * v * v;
+            }
         }
     }
     c
@@ -157,6 +237,14 @@ pub(crate) fn merit_multiplier(ocp: &Ocp, y: &[f64]) -> f64 {
             m = m
                 .max(y[q_u + 5 * j + k].abs())
                 .max(y[q_l + 5 * j + k].abs());
+        }
+    }
+    let slots = ocp.contact_slots().0;
+    for j in 0..l.np {
+        for (r, &s) in slots.iter().enumerate().take(l.nr) {
+            if ocp.contact_hard(SLOT_INFO[s].0) {
+                m = m.max(y[l.contact_rows() + l.nr * j + r].abs());
+            }
         }
     }
     m
@@ -220,8 +308,8 @@ impl LineSearch {
         // the soft penalty is convex along the step and the QP's
         // slacks bound the excess at the full step, so
         // P(α) ≤ P(0) + α (P_qp − P(0)): a valid model decrease
-        let pen_step = if ocp.has_soft() {
-            qp_slack_penalty(ocp, &step.xi) - ocp.slack_penalty(x)
+        let pen_step = if ocp.has_soft() || ocp.soft_contact_groups().next().is_some() {
+            qp_slack_penalty(ocp, &step.xi) - ocp.penalty(u, x)
         } else {
             0.0
         };

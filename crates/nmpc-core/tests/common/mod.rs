@@ -25,6 +25,7 @@ pub fn settings(np: usize, nc: usize, solver: BackendSettings) -> NmpcSettings {
         torque_reference: TorqueReference::InverseDynamics,
         limits: Limits::spec_defaults(),
         solver,
+        contact: ContactConstraints::default(),
     }
 }
 

@@ -239,7 +239,7 @@ impl RiccatiQp {
         step.du.copy_from_slice(&self.ipm.du);
         step.dx.copy_from_slice(&self.ipm.dx[1..]);
         let ns = self.soft.ns;
-        let l = QpLayout { np, nc, ns };
+        let l = QpLayout::plain(np, nc, ns);
         let (q_u, q_l, t_u, t_l, s_rows) = (
             l.q_upper(),
             l.q_lower(),

@@ -1,0 +1,359 @@
+//! Contact-force constraints (normal force, friction cone, centre of
+//! pressure) in the OCP: the forces' analytic derivatives against finite
+//! differences, the centre-of-pressure sign on a statically leaning robot,
+//! and the solved problem with active contact rows, hard and soft, for every
+//! backend that supports them.
+
+use biped_model::{generalized_to_actuator, BipedData, BipedModel, ModelParams, Phase, Vec5};
+use nmpc_core::ocp::contact::{contact_forces, ContactLinearization, SLOT_INFO};
+use nmpc_core::prediction::{join, PredictionWorkspace};
+use nmpc_core::*;
+
+fn model() -> BipedModel {
+    BipedModel::new(ModelParams::default()).unwrap()
+}
+
+fn load(name: &str) -> Ocp {
+    let path = format!("{}/tests/fixtures/{name}.json", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let inst: OcpInstance = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{path}: {e}"));
+    Ocp::from_instance(&inst).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+/// A deterministic pseudo-random state near the gait's postures (LCG).
+fn state(seed: u64) -> (Vec10, Vec5) {
+    let mut s = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    let mut next = || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    let th = Vec5::new(0.1, -0.4, 0.05, -0.2, -0.5) + Vec5::from_fn(|_, _| 0.15 * next());
+    let thd = Vec5::from_fn(|_, _| 0.8 * next());
+    let tau = Vec5::from_fn(|_, _| 30.0 * next());
+    (join(&th, &thd), tau)
+}
+
+#[test]
+fn force_derivatives_match_finite_differences() {
+    let m = model();
+    let mut data = BipedData::new(&m);
+    for phase in [Phase::Ssp, Phase::Dsp] {
+        for seed in 0..4 {
+            let (x, tau) = state(seed);
+            let f = contact_forces(&m, &mut data, phase, &x, &tau, true).unwrap();
+            let val = |x: &Vec10, t: &Vec5, d: &mut BipedData| {
+                let f = contact_forces(&m, d, phase, x, t, false).unwrap();
+                nalgebra::Vector4::new(f.stance[0], f.stance[1], f.rear[0], f.rear[1])
+            };
+            let h = 1e-6;
+            for k in 0..10 {
+                let (mut xp, mut xm) = (x, x);
+                xp[k] += h;
+                xm[k] -= h;
+                let fd = (val(&xp, &tau, &mut data) - val(&xm, &tau, &mut data)) / (2.0 * h);
+                let err = (fd - f.d_x.column(k)).amax();
+                assert!(err < 1e-5 * (1.0 + fd.amax()), "{phase:?} x{k}: {err:e}");
+            }
+            for k in 0..5 {
+                let (mut tp, mut tm) = (tau, tau);
+                tp[k] += h;
+                tm[k] -= h;
+                let fd = (val(&x, &tp, &mut data) - val(&x, &tm, &mut data)) / (2.0 * h);
+                let err = (fd - f.d_tau.column(k)).amax();
+                assert!(err < 1e-6 * (1.0 + fd.amax()), "{phase:?} tau{k}: {err:e}");
+            }
+        }
+    }
+}
+
+/// An OCP of the fixture with every contact group on.
+fn with_all_groups(ocp: &Ocp, soft: Softness) -> Ocp {
+    let mut o = ocp.clone();
+    o.contact = ContactConstraints {
+        normal: Some(NormalForceGroup { f_min: 20.0, soft }),
+        friction: Some(FrictionGroup { mu: 0.6, soft }),
+        cop: Some(CopGroup {
+            heel: 0.05,
+            toe: 0.12,
+            soft,
+        }),
+    };
+    o
+}
+
+#[test]
+fn stage_rows_match_finite_differences_through_the_impact_map() {
+    // the touchdown fixture has an impact stage in the horizon
+    let ocp = with_all_groups(&load("tick_0900_touchdown_in_horizon"), Softness::Hard);
+    let j = ocp
+        .stages
+        .iter()
+        .position(|s| s.impact_at_start)
+        .expect("an impact stage");
+    let mut ws = PredictionWorkspace::new(&ocp.model);
+    let mut xs = vec![Vec10::zeros(); ocp.np()];
+    let u = ocp.tau_ref.clone();
+    ocp.rollout(&mut ws, &u, &mut xs).unwrap();
+    for jj in [0, j, j + 1] {
+        let x = if jj == 0 { ocp.x0 } else { xs[jj - 1] };
+        let uu = u[ocp.input_index(jj)];
+        let mut lin = ContactLinearization::default();
+        ocp.contact_rows(&mut ws, jj, &x, &uu, true, &mut lin)
+            .unwrap();
+        let mut v = ContactLinearization::default();
+        let mut g = |x: &Vec10, u: &Vec5| {
+            ocp.contact_rows(&mut ws, jj, x, u, false, &mut v).unwrap();
+            v.g
+        };
+        let h = 1e-6;
+        for k in 0..10 {
+            let (mut xp, mut xm) = (x, x);
+            xp[k] += h;
+            xm[k] -= h;
+            let fd = (g(&xp, &uu) - g(&xm, &uu)) / (2.0 * h);
+            let err = (fd - lin.gx.column(k)).amax();
+            assert!(err < 1e-4 * (1.0 + fd.amax()), "stage {jj} x{k}: {err:e}");
+        }
+        for k in 0..5 {
+            let (mut up, mut um) = (uu, uu);
+            up[k] += h;
+            um[k] -= h;
+            let fd = (g(&x, &up) - g(&x, &um)) / (2.0 * h);
+            let err = (fd - lin.gu.column(k)).amax();
+            assert!(err < 1e-5 * (1.0 + fd.amax()), "stage {jj} tau{k}: {err:e}");
+        }
+    }
+}
+
+#[test]
+fn centre_of_pressure_of_a_static_lean_is_the_com() {
+    // a robot held still (θ̇ = 0, θ̈ = 0) by gravity-compensating torques:
+    // the ground carries M g at the point below the centre of mass
+    let m = model();
+    let mut data = BipedData::new(&m);
+    for lean in [-0.15, 0.0, 0.1, 0.2] {
+        let th = Vec5::new(lean, lean - 0.1, 0.05, -0.1, -0.2);
+        let tau = generalized_to_actuator(&m.gravity_vector(&th));
+        let x = join(&th, &Vec5::zeros());
+        let f = contact_forces(&m, &mut data, Phase::Ssp, &x, &tau, false).unwrap();
+        assert!((f.stance[1] - m.total_mass * m.g).abs() < 1e-9);
+        assert!(f.stance[0].abs() < 1e-9);
+        let p = -tau[0] / f.stance[1];
+        let com = m.com(&th)[0];
+        assert!((p - com).abs() < 1e-12, "lean {lean}: p {p} vs com {com}");
+        if lean > 0.0 {
+            // leaning forward: the CoP is ahead of the ankle, τ1 < 0
+            assert!(tau[0] < 0.0 && p > 0.0);
+        }
+    }
+}
+
+fn tight() -> SqpSettings {
+    SqpSettings {
+        tol_primal: 1e-8,
+        tol_dual: 1e-7,
+        tol_compl: 1e-7,
+        max_iter: 60,
+        ..SqpSettings::default()
+    }
+}
+
+fn backends() -> Vec<BackendSettings> {
+    let mut v = vec![BackendSettings::Sqp(tight())];
+    if cfg!(feature = "slsqp") {
+        v.push(BackendSettings::Slsqp(SlsqpSettings::default()));
+    }
+    v
+}
+
+fn solve(b: &BackendSettings, ocp: &Ocp) -> (SolveReport, Iterate) {
+    let mut backend = b.build().expect("backend builds");
+    let mut it = Iterate::default();
+    let r = backend
+        .solve(ocp, &mut it)
+        .unwrap_or_else(|e| panic!("{}: {e}", b.name()));
+    (r, it)
+}
+
+/// Centre of pressure `p = −τ1/F_y` of the stance foot at every stage start
+/// of the rollout of `u`.
+fn cop_of(ocp: &Ocp, u: &[Vec5]) -> Vec<f64> {
+    let mut ws = PredictionWorkspace::new(&ocp.model);
+    let mut xs = vec![Vec10::zeros(); ocp.np()];
+    ocp.rollout(&mut ws, u, &mut xs).unwrap();
+    let mut data = BipedData::new(&ocp.model);
+    (0..ocp.np())
+        .map(|j| {
+            let x = if j == 0 { ocp.x0 } else { xs[j - 1] };
+            let t = u[ocp.input_index(j)];
+            let f =
+                contact_forces(&ocp.model, &mut data, ocp.stages[j].phase, &x, &t, false).unwrap();
+            -t[0] / f.stance[1]
+        })
+        .collect()
+}
+
+/// The SSP fixture with a foot shorter than the unconstrained optimum needs.
+fn short_toe(soft: Softness) -> (Ocp, f64) {
+    let base = load("tick_0500_ssp_mid");
+    let (r, it) = solve(&BackendSettings::Sqp(tight()), &base);
+    assert_eq!(r.status, SolveStatus::Converged);
+    let p = cop_of(&base, &it.u);
+    let pmax = p.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let pmin = p.iter().copied().fold(f64::INFINITY, f64::min);
+    // a toe at 60 % of the furthest forward CoP (or a heel if it is behind)
+    let mut o = base.clone();
+    let (heel, toe) = if pmax > 0.0 {
+        (1.0, 0.6 * pmax)
+    } else {
+        (-0.6 * pmin, 1.0)
+    };
+    o.contact.cop = Some(CopGroup { heel, toe, soft });
+    (o, if pmax > 0.0 { toe } else { -heel })
+}
+
+#[test]
+fn an_active_centre_of_pressure_limit_is_met_and_named() {
+    let (ocp, edge) = short_toe(Softness::Hard);
+    // the unconstrained optimum violates it, by name
+    let mut free = ocp.clone();
+    free.contact = ContactConstraints::default();
+    let (rf, itf) = solve(&BackendSettings::Sqp(tight()), &free);
+    let (v, names) = ocp.violations(&itf.u, &itf.x, None);
+    assert!(
+        v > 1.0,
+        "the free optimum must violate the toe row, got {v}"
+    );
+    assert!(
+        names[0].name.starts_with("centre of pressure"),
+        "{:?}",
+        names
+    );
+    for b in backends() {
+        let (r, it) = solve(&b, &ocp);
+        assert_eq!(r.status, SolveStatus::Converged, "{}", b.name());
+        assert!(r.max_violation < 1e-6, "{}: {}", b.name(), r.max_violation);
+        assert!(r.cost > rf.cost, "the constraint costs something");
+        let p = cop_of(&ocp, &it.u);
+        let reach = p.iter().map(|v| v * edge.signum()).fold(f64::MIN, f64::max);
+        assert!(
+            (reach - edge.abs()).abs() < 1e-5,
+            "{}: the CoP must reach the edge {edge}: {reach}",
+            b.name()
+        );
+    }
+}
+
+#[test]
+fn soft_contact_groups_are_exact_penalties_and_relax_below_the_multiplier() {
+    let (hard, _) = short_toe(Softness::Hard);
+    let (rh, ith) = solve(&BackendSettings::Sqp(tight()), &hard);
+    let (exact, _) = short_toe(Softness::Soft { l1: 1e3, l2: 0.0 });
+    let (re, ite) = solve(&BackendSettings::Sqp(tight()), &exact);
+    assert_eq!(re.status, SolveStatus::Converged);
+    assert!((re.cost - rh.cost).abs() <= 1e-6 * rh.cost.abs());
+    for (a, b) in ite.u.iter().zip(&ith.u) {
+        assert!((a - b).amax() < 1e-4);
+    }
+    assert!(re.max_slack < 1e-6);
+    let (cheap, _) = short_toe(Softness::Soft { l1: 1e-5, l2: 0.0 });
+    let (rc, _) = solve(&BackendSettings::Sqp(tight()), &cheap);
+    assert_eq!(rc.status, SolveStatus::Converged);
+    assert!(rc.cost < rh.cost);
+    assert!(rc.max_slack > 1e-3);
+    assert!(rc.worst_slacks[0].name.starts_with("centre of pressure"));
+    assert!(rc.worst_slacks[0].name.contains(" slack, stage "));
+}
+
+#[test]
+fn every_group_on_a_double_support_instance_is_met() {
+    let ocp = with_all_groups(&load("tick_0000_dsp_start"), Softness::Hard);
+    let slots = ocp.contact_slots();
+    assert_eq!(slots.1, 8);
+    for b in backends() {
+        let (r, _) = solve(&b, &ocp);
+        assert!(
+            matches!(r.status, SolveStatus::Converged),
+            "{}: {:?} {:?}",
+            b.name(),
+            r.status,
+            r.worst_violations
+        );
+        assert!(r.max_violation < 1e-6);
+    }
+    assert_eq!(SLOT_INFO[1].2, "normal force rear");
+}
+
+#[test]
+fn a_normal_force_no_torque_reaches_is_infeasible_hard_and_a_slack_soft() {
+    let mut ocp = load("tick_0500_ssp_mid");
+    ocp.contact.normal = Some(NormalForceGroup {
+        f_min: 5000.0,
+        soft: Softness::Hard,
+    });
+    let (r, it) = solve(&BackendSettings::Sqp(tight()), &ocp);
+    assert!(
+        matches!(
+            r.status,
+            SolveStatus::Infeasible | SolveStatus::MaxIterations
+        ),
+        "{:?}",
+        r.status
+    );
+    assert!(it.u.iter().all(|u| u.iter().all(|v| v.is_finite())));
+    assert!(r.worst_violations[0]
+        .name
+        .starts_with("normal force, stage "));
+    ocp.contact.normal = Some(NormalForceGroup {
+        f_min: 5000.0,
+        soft: Softness::Soft { l1: 1.0, l2: 0.0 },
+    });
+    let (r, it) = solve(&BackendSettings::Sqp(tight()), &ocp);
+    assert!(it.u.iter().all(|u| u.iter().all(|v| v.is_finite())));
+    assert!(r.max_slack > 1000.0, "{}", r.max_slack);
+}
+
+#[test]
+fn bad_contact_fields_are_refused_by_name() {
+    let path = format!(
+        "{}/tests/fixtures/tick_0500_ssp_mid.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut inst: OcpInstance = serde_json::from_str(&text).unwrap();
+    assert_eq!(inst.schema, OCP_SCHEMA_V1, "the fixtures are schema /1");
+    inst.contact.friction = Some(FrictionGroup {
+        mu: 0.5,
+        soft: Softness::Hard,
+    });
+    let e = Ocp::from_instance(&inst).unwrap_err().to_string();
+    assert!(e.contains("`contact`"), "{e}");
+    inst.schema = OCP_SCHEMA.into();
+    assert!(Ocp::from_instance(&inst).is_ok());
+    inst.contact.friction = Some(FrictionGroup {
+        mu: -0.5,
+        soft: Softness::Hard,
+    });
+    let e = Ocp::from_instance(&inst).unwrap_err().to_string();
+    assert!(e.contains("contact.friction.mu"), "{e}");
+    // round trip of a /2 instance
+    inst.contact.friction = Some(FrictionGroup {
+        mu: 0.5,
+        soft: Softness::Soft { l1: 2.0, l2: 0.5 },
+    });
+    let ocp = Ocp::from_instance(&inst).unwrap();
+    let back = ocp.to_instance(None);
+    assert_eq!(back.schema, OCP_SCHEMA);
+    let mut off = ocp.clone();
+    off.contact = ContactConstraints::default();
+    let plain = serde_json::to_string(&off.to_instance(None)).unwrap();
+    assert!(plain.contains(OCP_SCHEMA_V1) && !plain.contains("contact"));
+    assert_eq!(back.contact, inst.contact);
+    let json = serde_json::to_string(&back).unwrap();
+    let again: OcpInstance = serde_json::from_str(&json).unwrap();
+    assert_eq!(again, back);
+}
