@@ -163,7 +163,10 @@ fn tight() -> SqpSettings {
 }
 
 fn backends() -> Vec<BackendSettings> {
-    let mut v = vec![BackendSettings::Sqp(tight())];
+    let mut v = vec![
+        BackendSettings::Sqp(tight()),
+        BackendSettings::Riccati(tight()),
+    ];
     if cfg!(feature = "slsqp") {
         v.push(BackendSettings::Slsqp(SlsqpSettings::default()));
     }
@@ -199,7 +202,13 @@ fn cop_of(ocp: &Ocp, u: &[Vec5]) -> Vec<f64> {
 
 /// The SSP fixture with a foot shorter than the unconstrained optimum needs.
 fn short_toe(soft: Softness) -> (Ocp, f64) {
-    let base = load("tick_0500_ssp_mid");
+    short_foot("tick_0500_ssp_mid", soft)
+}
+
+/// A fixture with a foot shorter than its unconstrained optimum needs: the
+/// side the CoP reaches furthest is cut to 60 % of that reach.
+fn short_foot(name: &str, soft: Softness) -> (Ocp, f64) {
+    let base = load(name);
     let (r, it) = solve(&BackendSettings::Sqp(tight()), &base);
     assert_eq!(r.status, SolveStatus::Converged);
     let p = cop_of(&base, &it.u);
@@ -356,4 +365,132 @@ fn bad_contact_fields_are_refused_by_name() {
     let json = serde_json::to_string(&back).unwrap();
     let again: OcpInstance = serde_json::from_str(&json).unwrap();
     assert_eq!(again, back);
+}
+
+/// Every contact group on, with the friction coefficient and the foot cut
+/// below what the unconstrained optimum uses, so that rows of several groups
+/// are active.
+fn all_active(name: &str, soft: Softness) -> Ocp {
+    let (mut o, _) = short_foot(name, soft);
+    let base = load(name);
+    let (_, it) = solve(&BackendSettings::Sqp(tight()), &base);
+    // the largest |F_x| / F_y of the free optimum's stance foot
+    let mut ws = PredictionWorkspace::new(&base.model);
+    let mut xs = vec![Vec10::zeros(); base.np()];
+    base.rollout(&mut ws, &it.u, &mut xs).unwrap();
+    let mut data = BipedData::new(&base.model);
+    let ratio = (0..base.np())
+        .map(|j| {
+            let x = if j == 0 { base.x0 } else { xs[j - 1] };
+            let t = it.u[base.input_index(j)];
+            let f = contact_forces(&base.model, &mut data, base.stages[j].phase, &x, &t, false)
+                .unwrap();
+            f.stance[0].abs() / f.stance[1]
+        })
+        .fold(0.0f64, f64::max);
+    o.contact.normal = Some(NormalForceGroup { f_min: 10.0, soft });
+    o.contact.friction = Some(FrictionGroup {
+        mu: 0.7 * ratio,
+        soft,
+    });
+    o
+}
+
+#[test]
+fn backends_agree_on_instances_with_active_contact_rows() {
+    let cases: Vec<(String, Ocp)> = vec![
+        ("ssp toe hard".into(), short_toe(Softness::Hard).0),
+        (
+            "ssp toe soft, relaxed".into(),
+            short_toe(Softness::Soft { l1: 1e-5, l2: 1e-6 }).0,
+        ),
+        (
+            "ssp all groups hard".into(),
+            all_active("tick_0500_ssp_mid", Softness::Hard),
+        ),
+        (
+            "dsp all groups hard".into(),
+            all_active("tick_0000_dsp_start", Softness::Hard),
+        ),
+        (
+            "after impact all groups soft".into(),
+            all_active(
+                "tick_1018_after_impact",
+                Softness::Soft { l1: 1e-4, l2: 0.0 },
+            ),
+        ),
+        (
+            "touchdown in horizon, exact soft".into(),
+            all_active(
+                "tick_0900_touchdown_in_horizon",
+                Softness::Soft { l1: 1e3, l2: 0.0 },
+            ),
+        ),
+    ];
+    for (name, ocp) in &cases {
+        let results: Vec<_> = backends()
+            .iter()
+            .map(|b| (b.name(), solve(b, ocp)))
+            .collect();
+        let (_, (r0, it0)) = &results[0];
+        for (b, (r, _)) in &results {
+            eprintln!(
+                "{name}: {b} {:?} it {} cost {} viol {:e} kkt {:e} slack {:e} t {:.3}",
+                r.status,
+                r.iterations,
+                r.cost,
+                r.max_violation,
+                r.kkt_residual,
+                r.max_slack,
+                r.solve_time
+            );
+        }
+        assert_eq!(r0.status, SolveStatus::Converged, "{name}: sqp");
+        // the rows are active: the free problem's optimum violates them
+        let mut free = ocp.clone();
+        free.contact = ContactConstraints::default();
+        let (rf, _) = solve(&BackendSettings::Sqp(tight()), &free);
+        assert!(r0.cost > rf.cost * (1.0 + 1e-6), "{name}: no active row");
+        for (bname, (r, it)) in &results[1..] {
+            assert_eq!(r.status, SolveStatus::Converged, "{name}: {bname}");
+            let rel = (r.cost - r0.cost).abs() / r0.cost.abs();
+            assert!(
+                rel <= 1e-6,
+                "{name}: {bname} cost {} vs {} ({rel:e})",
+                r.cost,
+                r0.cost
+            );
+            let du =
+                it.u.iter()
+                    .zip(&it0.u)
+                    .map(|(a, b)| (a - b).amax())
+                    .fold(0.0f64, f64::max);
+            assert!(du <= 1e-4, "{name}: {bname} torques differ by {du:e} N m");
+        }
+    }
+}
+
+#[test]
+fn riccati_rti_runs_with_contact_rows_and_keeps_them_to_first_order() {
+    let ocp = all_active("tick_0500_ssp_mid", Softness::Hard);
+    let rti = SqpSettings {
+        mode: SqpMode::RealTimeIteration,
+        ..SqpSettings::default()
+    };
+    let mut backend = BackendSettings::Riccati(rti).build().unwrap();
+    let mut it = Iterate::default();
+    let mut last = f64::INFINITY;
+    for _ in 0..6 {
+        backend.prepare(&ocp, &mut it).unwrap();
+        let r = backend.solve(&ocp, &mut it).unwrap();
+        assert!(matches!(
+            r.status,
+            SolveStatus::RealTimeIteration | SolveStatus::Converged
+        ));
+        last = ocp.max_violation(&it.u, &it.x, None);
+    }
+    assert!(
+        last < 1e-3,
+        "RTI iterates approach the feasible set: {last}"
+    );
 }

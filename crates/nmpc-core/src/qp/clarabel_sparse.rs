@@ -77,6 +77,9 @@ struct MsQp {
     eq_solver: Option<DefaultSolver<f64>>,
 }
 
+/// Hessian regularization of the contact slacks (see `fill_p`).
+pub(crate) const CONTACT_XI_REG: f64 = 1e-12;
+
 /// `MsQp::a_eq_src` of a pin entry.
 const PIN: usize = usize::MAX;
 
@@ -156,8 +159,10 @@ impl MsQp {
         let (off_c, nsc) = (l.xi_c_col(), l.nsc);
         for j in 0..l.np {
             for (g, &(_, _, l2)) in self.soft_c.iter().enumerate() {
+                // no ε here: ξc is absolute (not a step) and measured in N,
+                // so ε ξc would bias the optimum and the ξ-stationarity
                 p.rowval.push(off_c + nsc * j + g);
-                p.nzval.push(2.0 * l2 + reg.max(1e-12));
+                p.nzval.push(2.0 * l2 + CONTACT_XI_REG);
                 p.colptr.push(p.rowval.len());
             }
         }

@@ -342,6 +342,26 @@ impl<Q: QpSubsolver> SqpCore<Q> {
     }
 }
 
+impl<Q: QpSubsolver> SqpCore<Q> {
+    /// A valid problem whose constraints the subsolver handles.
+    fn check_supported(&self, ocp: &Ocp) -> Result<(), SolveError> {
+        ocp.check().map_err(SolveError::InvalidProblem)?;
+        if ocp.has_soft() && !self.qp.supports_soft() {
+            return Err(SolveError::InvalidProblem(format!(
+                "this QP form of `{}` does not support soft limits (limits.q_soft)",
+                self.qp.backend_name()
+            )));
+        }
+        if ocp.has_contact() && !self.qp.supports_contact() {
+            return Err(SolveError::InvalidProblem(format!(
+                "this QP form of `{}` does not support contact constraints (contact)",
+                self.qp.backend_name()
+            )));
+        }
+        Ok(())
+    }
+}
+
 impl<Q: QpSubsolver> OptimizerBackend for SqpCore<Q> {
     fn name(&self) -> &'static str {
         self.qp.backend_name()
@@ -395,19 +415,7 @@ impl<Q: QpSubsolver> OptimizerBackend for SqpCore<Q> {
 
     fn solve(&mut self, ocp: &Ocp, it: &mut Iterate) -> Result<SolveReport, SolveError> {
         let t_start = Instant::now();
-        ocp.check().map_err(SolveError::InvalidProblem)?;
-        if ocp.has_soft() && !self.qp.supports_soft() {
-            return Err(SolveError::InvalidProblem(format!(
-                "this QP form of `{}` does not support soft limits (limits.q_soft)",
-                self.qp.backend_name()
-            )));
-        }
-        if ocp.has_contact() && !self.qp.supports_contact() {
-            return Err(SolveError::InvalidProblem(format!(
-                "this QP form of `{}` does not support contact constraints (contact)",
-                self.qp.backend_name()
-            )));
-        }
+        self.check_supported(ocp)?;
         self.ensure_workspace(ocp);
         let s = self.settings.clone();
         let np = ocp.np();

@@ -34,26 +34,9 @@ pub(crate) fn kkt_measures(
 ) -> (f64, f64) {
     let l = QpLayout::of(ocp);
     let (np, nc) = (l.np, l.nc);
-    let (q_u, q_l, t_u, t_l) = (l.q_upper(), l.q_lower(), l.tau_upper(), l.tau_lower());
+    let (q_u, q_l) = (l.q_upper(), l.q_lower());
     let yd = |j: usize| Vec10::from_fn(|r, _| y[10 * j + r]);
-    let mut res: f64 = 0.0;
-    for i in 0..nc {
-        let mut g = (ocp.w1 * (u[i] - ocp.tau_ref[i])) * 2.0;
-        for j in 0..np {
-            if ocp.input_index(j) == i {
-                g -= lin[j].b.transpose() * yd(j);
-            }
-        }
-        for c in 0..5 {
-            g[c] += y[t_u + 5 * i + c] - y[t_l + 5 * i + c];
-        }
-        if l.nr > 0 {
-            for j in (0..np).filter(|&j| ocp.input_index(j) == i) {
-                g += contact_gradient(ocp, &l, &lin[j], y, j).1;
-            }
-        }
-        res = res.max(g.amax());
-    }
+    let mut res = input_stationarity(ocp, &l, u, lin, y);
     for node in 1..=np {
         let j = node - 1;
         let (th, _) = split(&x[j]);
@@ -107,15 +90,55 @@ pub(crate) fn kkt_measures(
         }
     }
     for i in 0..nc {
-        for c in 0..5 {
-            compl = compl.max((y[t_u + 5 * i + c] * (ocp.tau_max[c] - u[i][c]).max(0.0)).abs());
-            compl = compl.max((y[t_l + 5 * i + c] * (u[i][c] - ocp.tau_min[c]).max(0.0)).abs());
-        }
+        compl = compl.max(tau_complementarity(ocp, &l, &u[i], y, i));
     }
     if l.nr > 0 {
         contact_measures(ocp, &l, lin, y, &mut res, &mut compl);
     }
     (res / sd, compl / sd)
+}
+
+/// Stationarity residual (unscaled) in the free torques.
+fn input_stationarity(
+    ocp: &Ocp,
+    l: &QpLayout,
+    u: &[Vec5],
+    lin: &[StageLinearization],
+    y: &[f64],
+) -> f64 {
+    let (np, nc) = (l.np, l.nc);
+    let (t_u, t_l) = (l.tau_upper(), l.tau_lower());
+    let yd = |j: usize| Vec10::from_fn(|r, _| y[10 * j + r]);
+    let mut res: f64 = 0.0;
+    for i in 0..nc {
+        let mut g = (ocp.w1 * (u[i] - ocp.tau_ref[i])) * 2.0;
+        for j in 0..np {
+            if ocp.input_index(j) == i {
+                g -= lin[j].b.transpose() * yd(j);
+            }
+        }
+        for c in 0..5 {
+            g[c] += y[t_u + 5 * i + c] - y[t_l + 5 * i + c];
+        }
+        if l.nr > 0 {
+            for j in (0..np).filter(|&j| ocp.input_index(j) == i) {
+                g += contact_gradient(ocp, l, &lin[j], y, j).1;
+            }
+        }
+        res = res.max(g.amax());
+    }
+    res
+}
+
+/// Complementarity of input `i`'s torque rows.
+fn tau_complementarity(ocp: &Ocp, l: &QpLayout, u: &Vec5, y: &[f64], i: usize) -> f64 {
+    let (t_u, t_l) = (l.tau_upper(), l.tau_lower());
+    let mut compl: f64 = 0.0;
+    for c in 0..5 {
+        compl = compl.max((y[t_u + 5 * i + c] * (ocp.tau_max[c] - u[c]).max(0.0)).abs());
+        compl = compl.max((y[t_l + 5 * i + c] * (u[c] - ocp.tau_min[c]).max(0.0)).abs());
+    }
+    compl
 }
 
 /// `(gxᵀ y_c, guᵀ y_c)`: the contact rows' part of the stationarity of

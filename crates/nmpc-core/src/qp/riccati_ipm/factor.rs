@@ -132,6 +132,9 @@ impl RiccatiQp {
         } else {
             &self.soft.wh
         };
+        // general stage rows (contact): CᵀWC, CᵀWD, DᵀWD per stage
+        let c = self.rows.nr > 0;
+        let rows = &self.rows;
         // tail: node np
         self.fac.pxx[np] = self.node_hessian(&wh[np]);
         self.fac.pxu[np] = Mat10x5::zeros();
@@ -142,10 +145,15 @@ impl RiccatiQp {
             let nn = self.fac.pxx[n + 1] * b;
             let at = a.transpose();
             let mut pxx = at * m + self.node_hessian(&wh[n]);
-            pxx = (pxx + pxx.transpose()) * 0.5;
-            let pxu = at * (nn + self.fac.pxu[n + 1]);
+            let mut pxu = at * (nn + self.fac.pxu[n + 1]);
             let btpxu = b.transpose() * self.fac.pxu[n + 1];
             let mut puu = b.transpose() * nn + btpxu + btpxu.transpose() + self.fac.puu[n + 1];
+            if c {
+                pxx += rows.hxx[n];
+                pxu += rows.hxu[n];
+                puu += rows.huu[n];
+            }
+            pxx = (pxx + pxx.transpose()) * 0.5;
             puu = (puu + puu.transpose()) * 0.5;
             self.fac.pxx[n] = pxx;
             self.fac.pxu[n] = pxu;
@@ -157,12 +165,16 @@ impl RiccatiQp {
             let (a, b) = (&self.data.a[j], &self.data.b[j]);
             let nn = self.fac.pxx[nc] * b;
             let btpxu = b.transpose() * self.fac.pxu[nc];
-            let huu = self.input_hessian(j)
+            let mut huu = self.input_hessian(j)
                 + b.transpose() * nn
                 + btpxu
                 + btpxu.transpose()
                 + self.fac.puu[nc];
-            let hux = (nn + self.fac.pxu[nc]).transpose() * a;
+            let mut hux = (nn + self.fac.pxu[nc]).transpose() * a;
+            if c {
+                huu += rows.huu[j];
+                hux += rows.hxu[j].transpose();
+            }
             let l = chol5(&((huu + huu.transpose()) * 0.5))
                 .ok_or("junction Huu not positive definite")?;
             let k = -chol_solve(&l, &hux);
@@ -173,6 +185,9 @@ impl RiccatiQp {
                 let mut p = a.transpose() * (self.fac.pxx[nc] * a)
                     + hux.transpose() * k
                     + self.node_hessian(&wh[j]);
+                if c {
+                    p += rows.hxx[j];
+                }
                 p = (p + p.transpose()) * 0.5;
                 self.fac.p_head[j] = p;
             }
@@ -182,13 +197,20 @@ impl RiccatiQp {
             let (a, b) = (&self.data.a[j], &self.data.b[j]);
             let pn = &self.fac.p_head[j + 1];
             let nn = pn * b;
-            let huu = self.input_hessian(j) + b.transpose() * nn;
-            let hux = nn.transpose() * a;
+            let mut huu = self.input_hessian(j) + b.transpose() * nn;
+            let mut hux = nn.transpose() * a;
+            if c {
+                huu += rows.huu[j];
+                hux += rows.hxu[j].transpose();
+            }
             let l = chol5(&((huu + huu.transpose()) * 0.5)).ok_or("Huu not positive definite")?;
             let k = -chol_solve(&l, &hux);
             if j >= 1 {
                 let mut p =
                     a.transpose() * (pn * a) + hux.transpose() * k + self.node_hessian(&wh[j]);
+                if c {
+                    p += rows.hxx[j];
+                }
                 p = (p + p.transpose()) * 0.5;
                 self.fac.p_head[j] = p;
             }
@@ -212,6 +234,9 @@ impl RiccatiQp {
             let wu = self.fac.pxu[n + 1].transpose() * c + self.fac.pu[n + 1];
             self.fac.px[n] = self.dir.qt[n] + self.data.a[n].transpose() * wx;
             self.fac.pu[n] = self.data.b[n].transpose() * wx + wu;
+            if self.rows.nr > 0 {
+                self.fac.pu[n] += self.rows.ru[n];
+            }
         }
         let j = nc - 1;
         {

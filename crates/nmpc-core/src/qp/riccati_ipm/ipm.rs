@@ -109,6 +109,9 @@ impl RiccatiQp {
         for w in self.ipm.wn.iter_mut().chain(self.ipm.wu.iter_mut()) {
             *w = [0.0; 10];
         }
+        if self.rows.nr > 0 {
+            self.stage_rows_zero_weights();
+        }
         if self.soft.ns > 0 {
             for w in self.soft.w0.iter_mut() {
                 *w = [0.0; 5];
@@ -167,6 +170,9 @@ impl RiccatiQp {
                 }
             }
         }
+        if feasible && self.rows.nr > 0 {
+            feasible = self.stage_rows_hold();
+        }
         if feasible {
             'check2: for i in 0..nc {
                 for v in self.input_rows(i, &self.dir.ddu[i]) {
@@ -197,6 +203,9 @@ impl RiccatiQp {
                 self.soft.xi[n][g] = 0.0;
                 self.soft.l0[n][g] = self.soft.groups[g].1;
             }
+        }
+        if self.rows.nr > 0 {
+            self.stage_rows_equality();
         }
         self.iters = 1;
         self.write_step(step, true);
@@ -248,7 +257,11 @@ impl RiccatiQp {
             // affine term of the Newton dynamics: −(Δx_{j+1} − AΔx_j − BΔτ − d) = d at Δ = 0
             self.ipm.rdyn[j] = self.data.d[j];
         }
-        m
+        if self.rows.nr > 0 {
+            m + self.stage_rows_start()
+        } else {
+            m
+        }
     }
 
     /// The interior point (Mehrotra), infeasible start at Δ = 0: iterate
@@ -276,8 +289,9 @@ impl RiccatiQp {
             // a ξ-stationarity residual in the SQP's KKT test, so with slacks
             // the gap must close further: total gap m·μ ≤ tol·max(1, |f|), f
             // the QP objective (clarabel's relative gap). Hard case unchanged.
-            let gap_ok =
-                mu <= tol && (ns == 0 || mu * m <= tol * self.qp_objective().abs().max(1.0));
+            let gap_ok = mu <= tol
+                && ((ns == 0 && self.rows.nsc == 0)
+                    || mu * m <= tol * self.qp_objective().abs().max(1.0));
             // the iterate meets the hard-case test (the soft case may iterate
             // on for a smaller gap): a breakdown then returns it
             let acceptable = done && mu <= tol;
@@ -322,6 +336,9 @@ impl RiccatiQp {
                 self.ipm.wu[i][k] = self.ipm.lu[i][k] / self.ipm.su[i][k];
             }
         }
+        if self.rows.nr > 0 {
+            self.stage_rows_weights();
+        }
     }
 
     /// With the factorization in place: predictor (σ = 0), then corrector
@@ -338,8 +355,15 @@ impl RiccatiQp {
                 self.soft.corr0[n][g] = 0.0;
             }
         }
+        if self.rows.nr > 0 {
+            self.stage_rows_clear_corrector();
+        }
         let amax_aff = self.newton_direction::<SOFT>(0.0);
-        let mut mu_aff = 0.0;
+        let mut mu_aff = if self.rows.nr > 0 {
+            self.stage_rows_affine(amax_aff)
+        } else {
+            0.0
+        };
         for n in 1..=np {
             for k in 0..10 {
                 mu_aff += (self.ipm.sn[n][k] + amax_aff * self.dir.dsn[n][k])
@@ -392,6 +416,9 @@ impl RiccatiQp {
             self.ipm.y_dyn[j] = self.ipm.y_dyn[j] * (1.0 - alpha) + self.dir.pi[j] * alpha;
             self.ipm.rdyn[j] *= 1.0 - alpha;
         }
+        if self.rows.nr > 0 {
+            self.stage_rows_step(alpha);
+        }
     }
 
     /// Out of iterations: infeasible if the primal residuals did not close,
@@ -414,6 +441,9 @@ impl RiccatiQp {
             for k in 0..10 {
                 rs_max = rs_max.max(r[k] + self.ipm.su[i][k]);
             }
+        }
+        if self.rows.nr > 0 {
+            rs_max = rs_max.max(self.stage_rows_primal_residual());
         }
         let dyn_max = self.ipm.rdyn.iter().fold(0.0f64, |a, v| a.max(v.amax()));
         if rs_max > 1e3 * tol.max(1e-9) || dyn_max > 1e3 * tol.max(1e-9) {
@@ -451,6 +481,11 @@ impl RiccatiQp {
                 mu += self.ipm.su[i][k] * self.ipm.lu[i][k];
             }
         }
+        if self.rows.nr > 0 {
+            let (mc, rc) = self.stage_rows_residuals();
+            mu += mc;
+            rs_max = rs_max.max(rc);
+        }
         (mu / m, rs_max)
     }
 
@@ -463,7 +498,12 @@ impl RiccatiQp {
         self.dir.ct.copy_from_slice(&self.ipm.rdyn);
         self.solve_vectors();
         let amax = self.node_directions::<SOFT>(sigma_mu, 1.0);
-        self.input_directions(sigma_mu, amax)
+        let amax = self.input_directions(sigma_mu, amax);
+        if self.rows.nr > 0 {
+            self.stage_rows_directions(sigma_mu, amax)
+        } else {
+            amax
+        }
     }
 
     /// The right-hand side of the Newton system: the objective gradient at
@@ -511,56 +551,9 @@ impl RiccatiQp {
                 self.dir.rt[i][k] += vu - vl;
             }
         }
-    }
-
-    /// After the vector pass: each node's `δξ` (back-substituted), `δs`,
-    /// `δλ` of its rows; returns `amax` lowered to the largest step that
-    /// keeps those slacks and multipliers positive.
-    fn node_directions<const SOFT: bool>(&mut self, sigma_mu: f64, amax: f64) -> f64 {
-        let ns = if SOFT { self.soft.ns } else { 0 };
-        let np = self.np;
-        let mut amax = amax;
-        for n in 1..=np {
-            let (dth, _) = split(&self.dir.ddx[n]);
-            let mut q = relative_angles(&dth);
-            let mut ql = -q;
-            for g in 0..ns {
-                // back-substitution of δξ; rows ±δq − δξ and −δξ
-                let k = self.soft.groups[g].0;
-                let (wu, wl) = (self.ipm.wn[n][k], self.ipm.wn[n][5 + k]);
-                let d = wu + wl + self.soft.w0[n][g] + self.soft.h_xi[g];
-                let dxi = (wu - wl) / d * q[k] + self.soft.exi[n][g];
-                self.soft.dxi[n][g] = dxi;
-                let ds = dxi - self.soft.rs0[n][g];
-                let rc = self.soft.l0[n][g] * self.soft.s0[n][g] + self.soft.corr0[n][g] - sigma_mu;
-                let dl = -(rc + self.soft.l0[n][g] * ds) / self.soft.s0[n][g];
-                self.soft.ds0[n][g] = ds;
-                self.soft.dl0[n][g] = dl;
-                if ds < 0.0 {
-                    amax = amax.min(-self.soft.s0[n][g] / ds);
-                }
-                if dl < 0.0 {
-                    amax = amax.min(-self.soft.l0[n][g] / dl);
-                }
-                q[k] -= dxi;
-                ql[k] -= dxi;
-            }
-            for k in 0..10 {
-                let cd = if k < 5 { q[k] } else { ql[k - 5] };
-                let ds = -self.dir.rs_node[n][k] - cd;
-                let rc = self.ipm.ln[n][k] * self.ipm.sn[n][k] + self.dir.corr_n[n][k] - sigma_mu;
-                let dl = -(rc + self.ipm.ln[n][k] * ds) / self.ipm.sn[n][k];
-                self.dir.dsn[n][k] = ds;
-                self.dir.dln[n][k] = dl;
-                if ds < 0.0 {
-                    amax = amax.min(-self.ipm.sn[n][k] / ds);
-                }
-                if dl < 0.0 {
-                    amax = amax.min(-self.ipm.ln[n][k] / dl);
-                }
-            }
+        if self.rows.nr > 0 {
+            self.stage_rows_rhs(sigma_mu);
         }
-        amax
     }
 
     /// [`Self::node_directions`] for the input rows.

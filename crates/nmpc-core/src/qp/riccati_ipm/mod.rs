@@ -72,6 +72,7 @@
 mod factor;
 mod ipm;
 mod soft;
+mod stage_rows;
 
 use crate::ocp::prediction::split;
 use crate::ocp::Ocp;
@@ -84,6 +85,7 @@ use factor::Factorization;
 use ipm::{IpmIterate, NewtonStep};
 use nalgebra::SMatrix;
 use soft::SoftRows;
+use stage_rows::StageRows;
 
 type Mat5x10 = SMatrix<f64, 5, 10>;
 
@@ -114,6 +116,8 @@ pub struct RiccatiQp {
     dir: NewtonStep,
     /// the soft groups' slacks and rows
     soft: SoftRows,
+    /// the general stage rows (contact constraints)
+    rows: StageRows,
 }
 
 /// The QP's data, without barrier terms: stage dynamics `(A_j, B_j, d_j)`,
@@ -226,6 +230,9 @@ impl RiccatiQp {
                 self.data.bu[i][5 + k] = u[i][k] - ocp.tau_min[k];
             }
         }
+        if self.rows.nr > 0 {
+            self.rows.load(d);
+        }
         // contradictory bounds: the QP is infeasible whatever the step
         !ocp.has_contradictory_limits()
     }
@@ -239,7 +246,13 @@ impl RiccatiQp {
         step.du.copy_from_slice(&self.ipm.du);
         step.dx.copy_from_slice(&self.ipm.dx[1..]);
         let ns = self.soft.ns;
-        let l = QpLayout::plain(np, nc, ns);
+        let l = QpLayout {
+            np,
+            nc,
+            ns,
+            nr: self.rows.nr,
+            nsc: self.rows.nsc,
+        };
         let (q_u, q_l, t_u, t_l, s_rows) = (
             l.q_upper(),
             l.q_lower(),
@@ -248,7 +261,7 @@ impl RiccatiQp {
             l.xi_rows(),
         );
         step.xi.clear();
-        step.xi.resize(ns * np, 0.0);
+        step.xi.resize((ns + l.nsc) * np, 0.0);
         step.y.clear();
         step.y.resize(l.m(), 0.0);
         for n in 1..=np {
@@ -261,6 +274,9 @@ impl RiccatiQp {
             for r in 0..10 {
                 step.y[10 * j + r] = self.ipm.y_dyn[j][r];
             }
+        }
+        if l.nr > 0 {
+            self.write_stage_rows(step, &l, with_ineq);
         }
         if with_ineq {
             for n in 1..=np {
@@ -278,10 +294,36 @@ impl RiccatiQp {
         }
     }
 
+    /// The stage rows' slacks (after the q slacks) and multipliers.
+    fn write_stage_rows(&self, step: &mut QpStep, l: &QpLayout, with_ineq: bool) {
+        let r = &self.rows;
+        let mut gi = 0;
+        for g in (0..3).filter(|&g| r.soft[g].is_some()) {
+            for j in 0..self.np {
+                step.xi[l.ns * self.np + l.nsc * j + gi] = r.xi[j][g];
+                step.y[l.xi_c_rows() + l.nsc * j + gi] = r.l0[j][g];
+            }
+            gi += 1;
+        }
+        if with_ineq {
+            let mut ri = 0;
+            for s in (0..r.on.len()).filter(|&s| r.on[s]) {
+                for j in 0..self.np {
+                    step.y[l.contact_rows() + l.nr * j + ri] = r.l[j][s];
+                }
+                ri += 1;
+            }
+        }
+    }
+
     /// Objective of the QP at the current iterate (Δ, ξ).
     #[inline(never)]
     fn qp_objective(&self) -> f64 {
-        let mut f = 0.0;
+        let mut f = if self.rows.nr > 0 {
+            self.rows_objective()
+        } else {
+            0.0
+        };
         let rv = self.data.reg.max(1e-12);
         for n in 1..=self.np {
             let (dth, dv) = split(&self.ipm.dx[n]);
@@ -327,6 +369,10 @@ impl QpSubsolver for RiccatiQp {
         true
     }
 
+    fn supports_contact(&self) -> bool {
+        true
+    }
+
     fn ensure(&mut self, ocp: &Ocp, settings: &SqpSettings) {
         if self.np != ocp.np() || self.nc != ocp.nc() || self.data.a.is_empty() {
             self.resize(ocp.np(), ocp.nc());
@@ -334,6 +380,7 @@ impl QpSubsolver for RiccatiQp {
         self.data.q_th = ocp.w2 * 2.0;
         self.data.r_in = ocp.w1 * 2.0 + Mat5::identity() * settings.regularization;
         self.data.reg = settings.regularization;
+        self.rows.ensure(ocp, ocp.np());
         self.soft.ns = 0;
         for (k, l1, l2) in ocp.soft_groups() {
             self.soft.groups[self.soft.ns] = (k, l1, l2);

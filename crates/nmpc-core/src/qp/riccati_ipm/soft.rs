@@ -8,7 +8,9 @@
 //! The slacks `ξ` are absolute (not steps): `ns` per node.
 
 use super::RiccatiQp;
+use crate::ocp::prediction::split;
 use crate::Vec10;
+use biped_model::relative_angles;
 
 /// Soft groups and their rows: the first `ns` entries of `groups` as
 /// `(k, l1, l2)`, the ξ-Hessian `h = 2 l2 + max(ε, 1e-12)` of each, and per
@@ -71,6 +73,9 @@ impl RiccatiQp {
     /// limit is inactive, which would read as penalty in the merit model.
     #[inline(never)]
     pub(super) fn polish_slacks(&mut self) {
+        if self.rows.nsc > 0 {
+            self.stage_rows_polish();
+        }
         if self.soft.ns == 0 {
             return;
         }
@@ -81,5 +86,55 @@ impl RiccatiQp {
                 self.soft.xi[n][g] = 0.0f64.max(r[k]).max(r[5 + k]);
             }
         }
+    }
+
+    /// After the vector pass: each node's `δξ` (back-substituted), `δs`,
+    /// `δλ` of its rows; returns `amax` lowered to the largest step that
+    /// keeps those slacks and multipliers positive.
+    pub(super) fn node_directions<const SOFT: bool>(&mut self, sigma_mu: f64, amax: f64) -> f64 {
+        let ns = if SOFT { self.soft.ns } else { 0 };
+        let np = self.np;
+        let mut amax = amax;
+        for n in 1..=np {
+            let (dth, _) = split(&self.dir.ddx[n]);
+            let mut q = relative_angles(&dth);
+            let mut ql = -q;
+            for g in 0..ns {
+                // back-substitution of δξ; rows ±δq − δξ and −δξ
+                let k = self.soft.groups[g].0;
+                let (wu, wl) = (self.ipm.wn[n][k], self.ipm.wn[n][5 + k]);
+                let d = wu + wl + self.soft.w0[n][g] + self.soft.h_xi[g];
+                let dxi = (wu - wl) / d * q[k] + self.soft.exi[n][g];
+                self.soft.dxi[n][g] = dxi;
+                let ds = dxi - self.soft.rs0[n][g];
+                let rc = self.soft.l0[n][g] * self.soft.s0[n][g] + self.soft.corr0[n][g] - sigma_mu;
+                let dl = -(rc + self.soft.l0[n][g] * ds) / self.soft.s0[n][g];
+                self.soft.ds0[n][g] = ds;
+                self.soft.dl0[n][g] = dl;
+                if ds < 0.0 {
+                    amax = amax.min(-self.soft.s0[n][g] / ds);
+                }
+                if dl < 0.0 {
+                    amax = amax.min(-self.soft.l0[n][g] / dl);
+                }
+                q[k] -= dxi;
+                ql[k] -= dxi;
+            }
+            for k in 0..10 {
+                let cd = if k < 5 { q[k] } else { ql[k - 5] };
+                let ds = -self.dir.rs_node[n][k] - cd;
+                let rc = self.ipm.ln[n][k] * self.ipm.sn[n][k] + self.dir.corr_n[n][k] - sigma_mu;
+                let dl = -(rc + self.ipm.ln[n][k] * ds) / self.ipm.sn[n][k];
+                self.dir.dsn[n][k] = ds;
+                self.dir.dln[n][k] = dl;
+                if ds < 0.0 {
+                    amax = amax.min(-self.ipm.sn[n][k] / ds);
+                }
+                if dl < 0.0 {
+                    amax = amax.min(-self.ipm.ln[n][k] / dl);
+                }
+            }
+        }
+        amax
     }
 }

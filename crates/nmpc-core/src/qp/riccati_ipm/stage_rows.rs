@@ -1,0 +1,458 @@
+//! General stage constraints `C_j Δx_j + D_j Δτ_{σ(j)} − ξ_{j,g} ≤ b_j` of the
+//! Riccati interior point (the contact rows, [`crate::ocp::contact`]), as
+//! HPIPM formulates them (Frison and Diehl 2020): each Newton step adds
+//! `Cᵀ W C` to the stage's state block, `Dᵀ W D` to its input block and the
+//! cross term `Dᵀ W C` to `H_ux` (in the move-blocked tail: to `P_xx`,
+//! `P_uu` and `P_xu` of the augmented state), and `Cᵀ v'`, `Dᵀ v'` to the
+//! gradients.
+//!
+//! Per row `r` (gradient `a_r = [C D]_r`): `λ_r⁺ = Σ_r (a_r δ − δξ_g) + v_r`,
+//! `Σ = λ/s`, `v = Σ r_s − (corr − σμ)/s`. A soft group `g` (one slack per
+//! stage shared by its rows, `−ξ ≤ 0` with weight `Σ0`, ξ-Hessian `h`) is
+//! eliminated: ξ-stationarity `h(ξ+δξ) + l1 − Σ_{r∈g} λ_r⁺ − λ0⁺ = 0` gives
+//! `δξ_g = (w_gᵀ A δ + e_g)/D_g` with `w_g = (Σ_r)_{r∈g}`, `D_g = Σ_{r∈g}
+//! Σ_r + Σ0 + h`, `e_g = Σ_{r∈g} v_r + v0 − hξ − l1`; substituted, the rows
+//! carry the weight matrix `W = diag(Σ) − Σ_g w_g w_gᵀ / D_g` (positive
+//! semi-definite) and the vector `v' = v − Σ_g w_g e_g / D_g`. Hard groups:
+//! `W = diag(Σ)`, `v' = v`. Slots of groups that are off do not exist; a
+//! rear-foot slot in SSP is an inert row `0 ≤ 1`.
+
+use super::RiccatiQp;
+use crate::ocp::contact::{SLOTS, SLOT_INFO};
+use crate::ocp::Ocp;
+use crate::qp::QpData;
+use crate::{Mat10, Mat10x5, Vec10, Vec5};
+use biped_model::Mat5;
+use nalgebra::SMatrix;
+
+type Mat8 = SMatrix<f64, SLOTS, SLOTS>;
+type Row8 = [f64; SLOTS];
+
+/// The stage rows: which slots exist, their groups' softness, the data per
+/// stage (`C`, `D`, `b`), the interior-point slacks and multipliers, the
+/// Newton step's pieces, and the Hessian blocks they add.
+#[derive(Default)]
+pub(super) struct StageRows {
+    /// number of existing slots (0: no stage rows at all)
+    pub(super) nr: usize,
+    pub(super) on: [bool; SLOTS],
+    /// per group (0 normal, 1 friction, 2 CoP): `Some((l1, h))` when soft
+    pub(super) soft: [Option<(f64, f64)>; 3],
+    pub(super) nsc: usize,
+    pub(super) c: Vec<SMatrix<f64, SLOTS, 10>>,
+    pub(super) d: Vec<SMatrix<f64, SLOTS, 5>>,
+    pub(super) b: Vec<Row8>,
+    pub(super) s: Vec<Row8>,
+    pub(super) l: Vec<Row8>,
+    pub(super) w: Vec<Row8>,
+    pub(super) rs: Vec<Row8>,
+    pub(super) ds: Vec<Row8>,
+    pub(super) dl: Vec<Row8>,
+    pub(super) corr: Vec<Row8>,
+    pub(super) xi: Vec<[f64; 3]>,
+    pub(super) s0: Vec<[f64; 3]>,
+    pub(super) l0: Vec<[f64; 3]>,
+    pub(super) w0: Vec<[f64; 3]>,
+    pub(super) rs0: Vec<[f64; 3]>,
+    pub(super) dxi: Vec<[f64; 3]>,
+    pub(super) ds0: Vec<[f64; 3]>,
+    pub(super) dl0: Vec<[f64; 3]>,
+    pub(super) corr0: Vec<[f64; 3]>,
+    pub(super) exi: Vec<[f64; 3]>,
+    /// Hessian blocks per stage: `CᵀWC`, `CᵀWD`, `DᵀWD`
+    pub(super) hxx: Vec<Mat10>,
+    pub(super) hxu: Vec<Mat10x5>,
+    pub(super) huu: Vec<Mat5>,
+    /// the tail stages' input gradient `Dᵀ v'` (index n ≥ Nc)
+    pub(super) ru: Vec<Vec5>,
+}
+
+impl StageRows {
+    /// Configure for `ocp` (slots, soft groups) and size for `np` stages.
+    pub(super) fn ensure(&mut self, ocp: &Ocp, np: usize) {
+        let (slots, nr) = ocp.contact_slots();
+        self.nr = nr;
+        self.on = [false; SLOTS];
+        for &s in &slots[..nr] {
+            self.on[s] = true;
+        }
+        self.soft = [None; 3];
+        self.nsc = 0;
+        for (g, l1, l2) in ocp.soft_contact_groups() {
+            // the clarabel QP's ξc-Hessian: no ε (ξc is absolute, in N)
+            self.soft[g] = Some((l1, 2.0 * l2 + 1e-12));
+            self.nsc += 1;
+        }
+        if nr == 0 || self.c.len() == np {
+            return;
+        }
+        self.c = vec![SMatrix::zeros(); np];
+        self.d = vec![SMatrix::zeros(); np];
+        for v in [
+            &mut self.b,
+            &mut self.s,
+            &mut self.l,
+            &mut self.w,
+            &mut self.rs,
+            &mut self.ds,
+            &mut self.dl,
+            &mut self.corr,
+        ] {
+            *v = vec![[0.0; SLOTS]; np];
+        }
+        for v in [
+            &mut self.xi,
+            &mut self.s0,
+            &mut self.l0,
+            &mut self.w0,
+            &mut self.rs0,
+            &mut self.dxi,
+            &mut self.ds0,
+            &mut self.dl0,
+            &mut self.corr0,
+            &mut self.exi,
+        ] {
+            *v = vec![[0.0; 3]; np];
+        }
+        self.hxx = vec![Mat10::zeros(); np];
+        self.hxu = vec![Mat10x5::zeros(); np];
+        self.huu = vec![Mat5::zeros(); np];
+        self.ru = vec![Vec5::zeros(); np + 1];
+    }
+
+    /// Load `C = ∂g/∂x_j`, `D = ∂g/∂τ`, `b = −g` of every stage.
+    pub(super) fn load(&mut self, d: &QpData) {
+        for (j, lin) in d.lin.iter().enumerate() {
+            self.c[j] = lin.contact.gx;
+            self.d[j] = lin.contact.gu;
+            for s in 0..SLOTS {
+                self.b[j][s] = -lin.contact.g[s];
+            }
+        }
+    }
+
+    /// Soft group of slot `s`, if its group is soft.
+    #[inline]
+    fn soft_of(&self, s: usize) -> Option<(usize, f64, f64)> {
+        let g = SLOT_INFO[s].0;
+        self.soft[g].map(|(l1, h)| (g, l1, h))
+    }
+
+    /// Row residuals `a_r Δ − ξ_g − b_r` (≤ 0 when met) of stage `j`.
+    #[inline]
+    pub(super) fn rows(&self, j: usize, dx: &Vec10, du: &Vec5, with_xi: bool) -> Row8 {
+        let v = self.c[j] * dx + self.d[j] * du;
+        let mut r = [0.0; SLOTS];
+        for s in (0..SLOTS).filter(|&s| self.on[s]) {
+            r[s] = v[s] - self.b[j][s];
+            if with_xi {
+                if let Some((g, _, _)) = self.soft_of(s) {
+                    r[s] -= self.xi[j][g];
+                }
+            }
+        }
+        r
+    }
+}
+
+impl RiccatiQp {
+    /// Δτ of stage `j` (move blocking).
+    #[inline]
+    pub(super) fn stage_du(&self, j: usize) -> Vec5 {
+        self.ipm.du[j.min(self.nc - 1)]
+    }
+
+    /// The stage rows of the equality step `(ddx, ddu)` with `ξ = 0`: met?
+    pub(super) fn stage_rows_hold(&self) -> bool {
+        let r = &self.rows;
+        (0..self.np).all(|j| {
+            let du = self.dir.ddu[j.min(self.nc - 1)];
+            r.rows(j, &self.dir.ddx[j], &du, false)
+                .iter()
+                .all(|v| *v <= 0.0)
+        })
+    }
+
+    /// Multipliers of the accepted equality step: rows 0, `−ξ ≤ 0` at `l1`.
+    pub(super) fn stage_rows_equality(&mut self) {
+        let r = &mut self.rows;
+        for j in 0..self.np {
+            r.l[j] = [0.0; SLOTS];
+            for g in 0..3 {
+                r.xi[j][g] = 0.0;
+                r.l0[j][g] = r.soft[g].map_or(0.0, |(l1, _)| l1);
+            }
+        }
+    }
+
+    /// Start: slacks `max(b, 0.1)`, a soft group's slack meeting its rows
+    /// with margin 0.1, `λ = 1/s`. Returns the number of rows and slacks.
+    pub(super) fn stage_rows_start(&mut self) -> f64 {
+        let r = &mut self.rows;
+        for j in 0..self.np {
+            for g in 0..3 {
+                if r.soft[g].is_some() {
+                    let xi = (0..SLOTS)
+                        .filter(|&s| r.on[s] && SLOT_INFO[s].0 == g)
+                        .fold(0.0f64, |m, s| m.max(-r.b[j][s]))
+                        + 1e-1;
+                    r.xi[j][g] = xi;
+                    r.s0[j][g] = xi;
+                    r.l0[j][g] = 1.0 / xi;
+                }
+            }
+            for s in (0..SLOTS).filter(|&s| r.on[s]) {
+                let xi = r.soft_of(s).map_or(0.0, |(g, _, _)| r.xi[j][g]);
+                r.s[j][s] = if r.soft_of(s).is_some() {
+                    r.b[j][s] + xi
+                } else {
+                    r.b[j][s].max(1e-1)
+                };
+                r.l[j][s] = 1.0 / r.s[j][s];
+            }
+        }
+        ((r.nr + r.nsc) * self.np) as f64
+    }
+
+    /// Residuals `r_s` of the rows and of `−ξ ≤ 0`; returns (Σ sλ, max |r_s|).
+    pub(super) fn stage_rows_residuals(&mut self) -> (f64, f64) {
+        let (mut mu, mut rmax) = (0.0, 0.0f64);
+        for j in 0..self.np {
+            let du = self.stage_du(j);
+            let rr = self.rows.rows(j, &self.ipm.dx[j], &du, true);
+            let r = &mut self.rows;
+            for s in (0..SLOTS).filter(|&s| r.on[s]) {
+                r.rs[j][s] = rr[s] + r.s[j][s];
+                rmax = rmax.max(r.rs[j][s].abs());
+                mu += r.s[j][s] * r.l[j][s];
+            }
+            for g in (0..3).filter(|&g| r.soft[g].is_some()) {
+                r.rs0[j][g] = r.s0[j][g] - r.xi[j][g];
+                rmax = rmax.max(r.rs0[j][g].abs());
+                mu += r.s0[j][g] * r.l0[j][g];
+            }
+        }
+        (mu, rmax)
+    }
+
+    /// `W = diag(Σ) − Σ_g w_g w_gᵀ/D_g` of stage `j` and its Hessian blocks.
+    pub(super) fn stage_rows_weights(&mut self) {
+        let r = &mut self.rows;
+        for j in 0..self.np {
+            let mut wm = Mat8::zeros();
+            for s in (0..SLOTS).filter(|&s| r.on[s]) {
+                r.w[j][s] = r.l[j][s] / r.s[j][s];
+                wm[(s, s)] = r.w[j][s];
+            }
+            for g in 0..3 {
+                if let Some((_, h)) = r.soft[g] {
+                    r.w0[j][g] = r.l0[j][g] / r.s0[j][g];
+                    let mut wg = SMatrix::<f64, SLOTS, 1>::zeros();
+                    for s in (0..SLOTS).filter(|&s| r.on[s] && SLOT_INFO[s].0 == g) {
+                        wg[s] = r.w[j][s];
+                    }
+                    let dg = wg.sum() + r.w0[j][g] + h;
+                    wm -= wg * wg.transpose() / dg;
+                }
+            }
+            let wc = wm * r.c[j];
+            let wd = wm * r.d[j];
+            r.hxx[j] = r.c[j].transpose() * wc;
+            r.hxu[j] = r.c[j].transpose() * wd;
+            r.huu[j] = r.d[j].transpose() * wd;
+        }
+    }
+
+    /// Barrier-free: no stage-row terms in the Hessian.
+    pub(super) fn stage_rows_zero_weights(&mut self) {
+        let r = &mut self.rows;
+        for j in 0..self.np {
+            r.hxx[j] = Mat10::zeros();
+            r.hxu[j] = Mat10x5::zeros();
+            r.huu[j] = Mat5::zeros();
+            r.ru[j] = Vec5::zeros();
+        }
+    }
+
+    /// The rows' part of the Newton right-hand side: `Cᵀ v'` into the node
+    /// gradient, `Dᵀ v'` into the input's (or, in the tail, into `ru`);
+    /// each soft group's `e_g / D_g` kept in `exi`.
+    pub(super) fn stage_rows_rhs(&mut self, sigma_mu: f64) {
+        let nc = self.nc;
+        for j in 0..self.np {
+            let r = &mut self.rows;
+            let mut v = SMatrix::<f64, SLOTS, 1>::zeros();
+            for s in (0..SLOTS).filter(|&s| r.on[s]) {
+                v[s] = r.w[j][s] * r.rs[j][s] - (r.corr[j][s] - sigma_mu) / r.s[j][s];
+            }
+            let mut vp = v;
+            for g in 0..3 {
+                if let Some((l1, h)) = r.soft[g] {
+                    let v0 = r.w0[j][g] * r.rs0[j][g] - (r.corr0[j][g] - sigma_mu) / r.s0[j][g];
+                    let mut e = v0 - h * r.xi[j][g] - l1;
+                    let mut dg = r.w0[j][g] + h;
+                    for s in (0..SLOTS).filter(|&s| r.on[s] && SLOT_INFO[s].0 == g) {
+                        e += v[s];
+                        dg += r.w[j][s];
+                    }
+                    let ed = e / dg;
+                    r.exi[j][g] = ed;
+                    for s in (0..SLOTS).filter(|&s| r.on[s] && SLOT_INFO[s].0 == g) {
+                        vp[s] -= r.w[j][s] * ed;
+                    }
+                }
+            }
+            let gx = r.c[j].transpose() * vp;
+            let gu = r.d[j].transpose() * vp;
+            r.ru[j] = Vec5::zeros();
+            if j < nc {
+                self.dir.rt[j] += gu;
+            } else {
+                self.rows.ru[j] = gu;
+            }
+            if j >= 1 {
+                self.dir.qt[j] += gx;
+            }
+        }
+    }
+
+    /// After the vector pass: `δξ`, `δs`, `δλ` of the rows; returns `amax`
+    /// lowered to keep their slacks and multipliers positive.
+    pub(super) fn stage_rows_directions(&mut self, sigma_mu: f64, amax: f64) -> f64 {
+        let mut amax = amax;
+        let nc = self.nc;
+        for j in 0..self.np {
+            let du = self.dir.ddu[j.min(nc - 1)];
+            let ad = self.rows.c[j] * self.dir.ddx[j] + self.rows.d[j] * du;
+            let r = &mut self.rows;
+            let mut dxi = [0.0; 3];
+            for g in 0..3 {
+                if let Some((_, h)) = r.soft[g] {
+                    let mut num = 0.0;
+                    let mut dg = r.w0[j][g] + h;
+                    for s in (0..SLOTS).filter(|&s| r.on[s] && SLOT_INFO[s].0 == g) {
+                        num += r.w[j][s] * ad[s];
+                        dg += r.w[j][s];
+                    }
+                    dxi[g] = num / dg + r.exi[j][g];
+                    r.dxi[j][g] = dxi[g];
+                    let ds = dxi[g] - r.rs0[j][g];
+                    let rc = r.l0[j][g] * r.s0[j][g] + r.corr0[j][g] - sigma_mu;
+                    let dl = -(rc + r.l0[j][g] * ds) / r.s0[j][g];
+                    r.ds0[j][g] = ds;
+                    r.dl0[j][g] = dl;
+                    amax = limit(amax, r.s0[j][g], ds);
+                    amax = limit(amax, r.l0[j][g], dl);
+                }
+            }
+            for s in (0..SLOTS).filter(|&s| r.on[s]) {
+                let g = SLOT_INFO[s].0;
+                let cd = ad[s] - if r.soft[g].is_some() { dxi[g] } else { 0.0 };
+                let ds = -r.rs[j][s] - cd;
+                let rc = r.l[j][s] * r.s[j][s] + r.corr[j][s] - sigma_mu;
+                let dl = -(rc + r.l[j][s] * ds) / r.s[j][s];
+                r.ds[j][s] = ds;
+                r.dl[j][s] = dl;
+                amax = limit(amax, r.s[j][s], ds);
+                amax = limit(amax, r.l[j][s], dl);
+            }
+        }
+        amax
+    }
+
+    /// Mehrotra: the affine step's `Σ (s + α ds)(λ + α dl)` of the rows,
+    /// and their corrector terms `ds·dl`.
+    pub(super) fn stage_rows_affine(&mut self, amax_aff: f64) -> f64 {
+        let r = &mut self.rows;
+        let mut mu = 0.0;
+        for j in 0..self.np {
+            for s in (0..SLOTS).filter(|&s| r.on[s]) {
+                mu += (r.s[j][s] + amax_aff * r.ds[j][s]) * (r.l[j][s] + amax_aff * r.dl[j][s]);
+                r.corr[j][s] = r.ds[j][s] * r.dl[j][s];
+            }
+            for g in (0..3).filter(|&g| r.soft[g].is_some()) {
+                mu += (r.s0[j][g] + amax_aff * r.ds0[j][g]) * (r.l0[j][g] + amax_aff * r.dl0[j][g]);
+                r.corr0[j][g] = r.ds0[j][g] * r.dl0[j][g];
+            }
+        }
+        mu
+    }
+
+    /// Clear the corrector terms (before the predictor).
+    pub(super) fn stage_rows_clear_corrector(&mut self) {
+        let r = &mut self.rows;
+        for j in 0..self.np {
+            r.corr[j] = [0.0; SLOTS];
+            r.corr0[j] = [0.0; 3];
+        }
+    }
+
+    /// Move the rows' slacks, multipliers and ξ by `alpha`.
+    pub(super) fn stage_rows_step(&mut self, alpha: f64) {
+        let r = &mut self.rows;
+        for j in 0..self.np {
+            for s in 0..SLOTS {
+                r.s[j][s] += alpha * r.ds[j][s];
+                r.l[j][s] += alpha * r.dl[j][s];
+            }
+            for g in 0..3 {
+                r.xi[j][g] += alpha * r.dxi[j][g];
+                r.s0[j][g] += alpha * r.ds0[j][g];
+                r.l0[j][g] += alpha * r.dl0[j][g];
+            }
+        }
+    }
+
+    /// Largest primal residual of the rows (for the out-of-iterations test).
+    pub(super) fn stage_rows_primal_residual(&self) -> f64 {
+        let r = &self.rows;
+        let mut m = 0.0f64;
+        for j in 0..self.np {
+            let rr = r.rows(j, &self.ipm.dx[j], &self.stage_du(j), true);
+            for s in (0..SLOTS).filter(|&s| r.on[s]) {
+                m = m.max(rr[s] + r.s[j][s]);
+            }
+            for g in (0..3).filter(|&g| r.soft[g].is_some()) {
+                m = m.max(r.s0[j][g] - r.xi[j][g]);
+            }
+        }
+        m
+    }
+
+    /// The best slacks for the returned Δ: `ξ_g = max(0, max_r a_r Δ − b_r)`.
+    pub(super) fn stage_rows_polish(&mut self) {
+        for j in 0..self.np {
+            let rr = self.rows.rows(j, &self.ipm.dx[j], &self.stage_du(j), false);
+            let r = &mut self.rows;
+            for g in (0..3).filter(|&g| r.soft[g].is_some()) {
+                r.xi[j][g] = (0..SLOTS)
+                    .filter(|&s| r.on[s] && SLOT_INFO[s].0 == g)
+                    .fold(0.0f64, |m, s| m.max(rr[s]));
+            }
+        }
+    }
+
+    /// Penalty of the rows' slacks in the QP objective.
+    pub(super) fn rows_objective(&self) -> f64 {
+        let r = &self.rows;
+        let mut f = 0.0;
+        for j in 0..self.np {
+            for g in 0..3 {
+                if let Some((l1, h)) = r.soft[g] {
+                    f += l1 * r.xi[j][g] + 0.5 * h * r.xi[j][g] * r.xi[j][g];
+                }
+            }
+        }
+        f
+    }
+}
+
+/// `amax` lowered so that `v + α dv` stays positive.
+#[inline]
+fn limit(amax: f64, v: f64, dv: f64) -> f64 {
+    if dv < 0.0 {
+        amax.min(-v / dv)
+    } else {
+        amax
+    }
+}
