@@ -74,6 +74,23 @@ fn constraints(out: &mut [f64], z: &[f64], g: Option<&mut [f64]>, c: &mut &RefCe
     }
 }
 
+/// The contact-rows callback, as [`constraints`].
+fn contact_constraints(out: &mut [f64], z: &[f64], g: Option<&mut [f64]>, c: &mut &RefCell<Eval>) {
+    let r = catch_unwind(AssertUnwindSafe(|| {
+        c.borrow_mut().contact_constraints(out, z, g)
+    }));
+    let failed = !matches!(r, Ok(Ok(())));
+    if failed {
+        if let Ok(mut e) = c.try_borrow_mut() {
+            e.error.get_or_insert_with(|| match r {
+                Ok(Err(m)) => m,
+                _ => "panic in contact constraints".into(),
+            });
+        }
+        out.iter_mut().for_each(|v| *v = PENALTY);
+    }
+}
+
 impl SlsqpBackend {
     /// Set NLopt up for `ocp` (`n` variables) and run it from the iterate's
     /// torques; returns NLopt's result, the final point, and whether the
@@ -110,6 +127,13 @@ impl SlsqpBackend {
             && opt
                 .add_inequality_mconstraint(10 * np, constraints, cell, &tols)
                 .is_ok();
+        let nr = ocp.contact_slots().1;
+        let tols_c = vec![self.settings.constraint_tol; nr * np];
+        let ok = ok
+            && (nr == 0
+                || opt
+                    .add_inequality_mconstraint(nr * np, contact_constraints, cell, &tols_c)
+                    .is_ok());
         if !ok {
             return Err(SolveError::InvalidProblem(
                 "NLopt rejected the problem setup".into(),
@@ -195,8 +219,8 @@ fn report(
         report.max_violation = viol;
         report.worst_violations = worst;
         report.kkt_residual = f64::NAN;
-        if ocp.has_soft() {
-            let (max_slack, worst_slacks) = ocp.slacks(&ev.x);
+        if ocp.has_soft() || ocp.soft_contact_groups().next().is_some() {
+            let (max_slack, worst_slacks) = ocp.all_slacks(&ev.u, &ev.x);
             report.max_slack = max_slack;
             report.worst_slacks = worst_slacks;
         }
@@ -236,8 +260,9 @@ impl OptimizerBackend for SlsqpBackend {
         let (np, nc) = (ocp.np(), ocp.nc());
         let nu = 5 * nc;
         let ns = ocp.n_soft();
-        // torques, then ns slacks per node (node-major)
-        let n = nu + ns * np;
+        // torques, then ns slacks per node (node-major), then the contact
+        // slacks per stage
+        let n = nu + (ns + ocp.soft_contact_groups().count()) * np;
         if !it.fits(ocp) || !it.u.iter().all(|u| u.iter().all(|v| v.is_finite())) {
             let mut ws = PredictionWorkspace::new(&ocp.model);
             cold_start(ocp, &mut ws, it);

@@ -1,9 +1,14 @@
 //! The SLSQP problem's evaluations: one rollout of the torques with forward
 //! sensitivities `S_{j+1} = A_j S_j + B_j E_{σ(j)}` (cached per point) serves
 //! the objective `f(τ, ξ)` with its gradient and the `10 Np` limit rows with
-//! their Jacobian; slacks enter scaled, `ξ = XI_SCALE · η`. It also
-//! remembers the best point seen that meets the hard limits.
+//! their Jacobian; slacks enter scaled, `ξ = XI_SCALE · η`. The contact rows
+//! (`nr` per stage, [`crate::ocp::contact`]) are a second vector constraint,
+//! `g_r(x_j, τ_{σ(j)}) − ξc_{j,g} ≤ 0` with gradient `gx S_j + gu E_{σ(j)}`
+//! (`S_j` the state sensitivity at the stage's start), their slacks scaled by
+//! `XI_C_SCALE`. It also remembers the best point seen that meets the hard
+//! limits.
 
+use crate::ocp::contact::{SLOTS, SLOT_INFO};
 use crate::ocp::prediction::{split, PredictionWorkspace};
 use crate::ocp::{Ocp, StageLinearization};
 use crate::{Vec10, Vec5};
@@ -29,6 +34,8 @@ pub(super) const ACCEPT: f64 = 1e-5;
 /// the hard problem's steps exactly; 1e-3 stops 3.6e-6 (relative) above
 /// the optimum when every group is soft, 1e-2 and 1 far above it.
 const XI_SCALE: f64 = 1e-4;
+/// Scale of the contact slacks (in N or N m, not rad), for the same reason.
+const XI_C_SCALE: f64 = 1e-2;
 
 /// Shared evaluation cache: one rollout with sensitivities serves the
 /// objective and the constraints at the same torques. All buffers are
@@ -61,6 +68,14 @@ pub(super) struct Eval<'a> {
     pub(super) best_f: f64,
     pub(super) best_u: Vec<f64>,
     pub(super) time_linearize: f64,
+    /// Contact slots (the first `nr`) and their number.
+    slots: [usize; SLOTS],
+    pub(super) nr: usize,
+    /// Soft contact groups `(g, l1, l2)`, and each group's index among them.
+    soft_c: Vec<(usize, f64, f64)>,
+    slot_c: [Option<usize>; 3],
+    /// Full state sensitivity at each stage's start, 10 × 5Nc (contact only).
+    s_full: Vec<DMatrix<f64>>,
 }
 
 impl<'a> Eval<'a> {
@@ -72,7 +87,23 @@ impl<'a> Eval<'a> {
         for (s, &(k, _, _)) in soft.iter().enumerate() {
             slot[k] = Some(s);
         }
+        let (slots, nr) = ocp.contact_slots();
+        let soft_c: Vec<(usize, f64, f64)> = ocp.soft_contact_groups().collect();
+        let mut slot_c = [None; 3];
+        for (s, &(g, _, _)) in soft_c.iter().enumerate() {
+            slot_c[g] = Some(s);
+        }
+        let s_full = if nr > 0 {
+            vec![DMatrix::zeros(10, nu); np]
+        } else {
+            Vec::new()
+        };
         Self {
+            slots,
+            nr,
+            soft_c,
+            slot_c,
+            s_full,
             ocp,
             ws: PredictionWorkspace::new(&ocp.model),
             nu,
@@ -127,6 +158,9 @@ impl<'a> Eval<'a> {
             let ncol = 5 * (i + 1);
             ocp.linearize_stage(&mut self.ws, j, &x, &self.u[i], &mut self.lin[j])
                 .map_err(|e| format!("stage {j}: {e}"))?;
+            if self.nr > 0 {
+                self.s_full[j].copy_from(&self.s);
+            }
             let a = &self.lin[j].a;
             let b = &self.lin[j].b;
             // sn ← A s + B E_i (columns past ncol stay zero)
@@ -165,6 +199,81 @@ impl<'a> Eval<'a> {
         XI_SCALE * z[self.nu + j * self.soft.len() + s]
     }
 
+    /// Contact slack of stage `j` and soft contact slot `s`.
+    #[inline]
+    fn xi_c(&self, z: &[f64], j: usize, s: usize) -> f64 {
+        XI_C_SCALE * z[self.xi_c_col(j, s)]
+    }
+
+    /// Column of a contact slack.
+    #[inline]
+    fn xi_c_col(&self, j: usize, s: usize) -> usize {
+        self.nu + self.ocp.np() * self.soft.len() + j * self.soft_c.len() + s
+    }
+
+    /// Penalty of the contact slacks, and its gradient into `g`.
+    fn contact_slack_cost(&self, z: &[f64], g: Option<&mut [f64]>) -> f64 {
+        let mut f = 0.0;
+        let mut g = g;
+        for j in 0..self.ocp.np() {
+            for (s, &(_, l1, l2)) in self.soft_c.iter().enumerate() {
+                let v = self.xi_c(z, j, s);
+                f += l1 * v + l2 * v * v;
+                if let Some(g) = g.as_deref_mut() {
+                    g[self.xi_c_col(j, s)] = XI_C_SCALE * (l1 + 2.0 * l2 * v);
+                }
+            }
+        }
+        f
+    }
+
+    /// The contact rows `g_r − ξc_g` of every stage and their Jacobian
+    /// (row-major, `z.len()` columns).
+    pub(super) fn contact_constraints(
+        &mut self,
+        out: &mut [f64],
+        z: &[f64],
+        grad: Option<&mut [f64]>,
+    ) -> Result<(), String> {
+        let nu = self.nu;
+        self.ensure(&z[..nu])?;
+        let (np, nr) = (self.ocp.np(), self.nr);
+        for j in 0..np {
+            for r in 0..nr {
+                let s = self.slots[r];
+                let xi = self.slot_c[SLOT_INFO[s].0].map_or(0.0, |k| self.xi_c(z, j, k));
+                out[nr * j + r] = self.lin[j].contact.g[s] - xi;
+            }
+        }
+        if let Some(g) = grad {
+            let n = z.len();
+            g.iter_mut().for_each(|v| *v = 0.0);
+            for j in 0..np {
+                let c = &self.lin[j].contact;
+                let i = self.ocp.input_index(j);
+                let ncol = 5 * (i + 1);
+                for r in 0..nr {
+                    let s = self.slots[r];
+                    let gr = &mut g[(nr * j + r) * n..(nr * j + r + 1) * n];
+                    for col in 0..ncol {
+                        let mut v = 0.0;
+                        for k in 0..10 {
+                            v += c.gx[(s, k)] * self.s_full[j][(k, col)];
+                        }
+                        gr[col] = v;
+                    }
+                    for cc in 0..5 {
+                        gr[5 * i + cc] += c.gu[(s, cc)];
+                    }
+                    if let Some(k) = self.slot_c[SLOT_INFO[s].0] {
+                        gr[self.xi_c_col(j, k)] = -XI_C_SCALE;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
     pub(super) fn objective(&mut self, z: &[f64], grad: Option<&mut [f64]>) -> Result<f64, String> {
         let nu = self.nu;
         self.ensure(&z[..nu])?;
@@ -178,7 +287,8 @@ impl<'a> Eval<'a> {
                 f += l1 * v + l2 * v * v;
             }
         }
-        if let Some(g) = grad {
+        let mut grad = grad;
+        if let Some(g) = grad.as_deref_mut() {
             g.iter_mut().for_each(|v| *v = 0.0);
             for i in 0..ocp.nc() {
                 let gi = (ocp.w1 * (self.u[i] - ocp.tau_ref[i])) * 2.0;
@@ -202,10 +312,13 @@ impl<'a> Eval<'a> {
                 }
             }
         }
+        if !self.soft_c.is_empty() {
+            f += self.contact_slack_cost(z, grad);
+        }
         // remember the best point seen that meets the hard limits, by its
         // exact cost (penalty at the best slack, ≤ f where the soft rows hold)
         if ocp.max_violation(&self.u, &self.x, None) <= FEASIBLE {
-            let exact = tracking + ocp.slack_penalty(&self.x);
+            let exact = tracking + ocp.penalty(&self.u, &self.x);
             if exact.is_finite() && exact < self.best_f {
                 self.best_f = exact;
                 self.best_u.copy_from_slice(&z[..nu]);
