@@ -70,6 +70,12 @@ impl NmpcSettings {
         self.limits.validate("limits")?;
         self.contact.validate("contact")?;
         if let BackendSettings::Sqp(sq) = &self.solver {
+            if sq.qp_form == QpForm::Condensed && !self.contact.is_off() {
+                return Err(invalid(
+                    "solver.qp_form",
+                    "the condensed QP form does not support contact constraints (contact): use Sparse",
+                ));
+            }
             if sq.qp_form == QpForm::Condensed
                 && self.limits.q_soft.iter().any(|s| s.penalty().is_some())
             {

@@ -36,6 +36,7 @@ impl Scenario {
         self.controller
             .validate()
             .map_err(|e| invalid(origin, "controller", e.to_string()))?;
+        validate_controller_contact(origin, &self.controller.contact, self.plant.foot)?;
         self.observer
             .settings
             .validate()
@@ -173,6 +174,24 @@ impl Scenario {
         }
         Ok(())
     }
+}
+
+/// `controller.contact` against the plant: a centre-of-pressure group needs
+/// a flat foot (a point foot has no sole for the CoP to stay on).
+fn validate_controller_contact(
+    origin: &str,
+    contact: &nmpc_core::ContactConstraints,
+    foot: FootModel,
+) -> Result<(), ScenarioError> {
+    if contact.cop.is_some() && foot == FootModel::Point {
+        return Err(invalid(
+            origin,
+            "controller.contact.cop",
+            "a centre-of-pressure group needs a flat foot (plant.foot: Flat(heel: .., toe: ..)); \
+             the point foot has no sole",
+        ));
+    }
+    Ok(())
 }
 
 /// `plant.foot`: a flat foot has finite lengths >= 0 and a length > 0.
