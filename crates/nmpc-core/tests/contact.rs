@@ -309,19 +309,18 @@ fn a_normal_force_no_torque_reaches_is_infeasible_hard_and_a_slack_soft() {
         f_min: 5000.0,
         soft: Softness::Hard,
     });
-    let (r, it) = solve(&BackendSettings::Sqp(tight()), &ocp);
-    assert!(
-        matches!(
-            r.status,
-            SolveStatus::Infeasible | SolveStatus::MaxIterations
-        ),
-        "{:?}",
-        r.status
-    );
-    assert!(it.u.iter().all(|u| u.iter().all(|v| v.is_finite())));
-    assert!(r.worst_violations[0]
-        .name
-        .starts_with("normal force, stage "));
+    for b in [
+        BackendSettings::Sqp(tight()),
+        BackendSettings::Riccati(tight()),
+    ] {
+        let (r, it) = solve(&b, &ocp);
+        assert_eq!(r.status, SolveStatus::Infeasible, "{}", b.name());
+
+        assert!(it.u.iter().all(|u| u.iter().all(|v| v.is_finite())));
+        assert!(r.worst_violations[0]
+            .name
+            .starts_with("normal force, stage "));
+    }
     ocp.contact.normal = Some(NormalForceGroup {
         f_min: 5000.0,
         soft: Softness::Soft { l1: 1.0, l2: 0.0 },
@@ -438,18 +437,6 @@ fn backends_agree_on_instances_with_active_contact_rows() {
             .map(|b| (b.name(), solve(b, ocp)))
             .collect();
         let (_, (r0, it0)) = &results[0];
-        for (b, (r, _)) in &results {
-            eprintln!(
-                "{name}: {b} {:?} it {} cost {} viol {:e} kkt {:e} slack {:e} t {:.3}",
-                r.status,
-                r.iterations,
-                r.cost,
-                r.max_violation,
-                r.kkt_residual,
-                r.max_slack,
-                r.solve_time
-            );
-        }
         assert_eq!(r0.status, SolveStatus::Converged, "{name}: sqp");
         // the rows are active: the free problem's optimum violates them
         let mut free = ocp.clone();
@@ -509,4 +496,48 @@ fn riccati_rti_runs_with_contact_rows_and_keeps_them_to_first_order() {
         last < 1e-3,
         "RTI iterates approach the feasible set: {last}"
     );
+}
+
+#[test]
+fn inactive_contact_rows_keep_the_equality_shortcut_and_the_solution() {
+    // groups no iterate comes near: the solve is the one without them, and
+    // riccati takes the equality-QP shortcut at every SQP iteration
+    let base = load("tick_0500_ssp_mid");
+    let mut ocp = base.clone();
+    ocp.contact = ContactConstraints {
+        normal: Some(NormalForceGroup {
+            f_min: 0.0,
+            soft: Softness::Hard,
+        }),
+        friction: Some(FrictionGroup {
+            mu: 50.0,
+            soft: Softness::Hard,
+        }),
+        cop: Some(CopGroup {
+            heel: 5.0,
+            toe: 5.0,
+            soft: Softness::Soft { l1: 10.0, l2: 0.0 },
+        }),
+    };
+    for b in [
+        BackendSettings::Sqp(tight()),
+        BackendSettings::Riccati(tight()),
+    ] {
+        let (r0, it0) = solve(&b, &base);
+        let (r, it) = solve(&b, &ocp);
+        assert_eq!(r.status, SolveStatus::Converged, "{}", b.name());
+        assert_eq!(r.iterations, r0.iterations, "{}", b.name());
+        assert!(
+            (r.cost - r0.cost).abs() <= 1e-9 * r0.cost.abs(),
+            "{}",
+            b.name()
+        );
+        for (a, c) in it.u.iter().zip(&it0.u) {
+            assert!((a - c).amax() < 1e-6, "{}", b.name());
+        }
+        if b.name() == "riccati" {
+            // one Riccati pass per QP: the shortcut
+            assert_eq!(r.qp_iterations, r.iterations, "riccati shortcut");
+        }
+    }
 }

@@ -302,12 +302,17 @@ impl RiccatiQp {
             }
             self.barrier_weights::<SOFT>();
             if let Err(e) = self.factorize() {
-                return self.accept_or_fail(acceptable, e, step);
+                return self.breakdown::<SOFT>(acceptable, tol, e, step);
             }
             let amax = self.predictor_corrector::<SOFT>(mu, m);
             let alpha = (0.995 * amax).min(1.0);
             if !(alpha > 0.0) || !alpha.is_finite() {
-                return self.accept_or_fail(acceptable, "interior point made no progress", step);
+                return self.breakdown::<SOFT>(
+                    acceptable,
+                    tol,
+                    "interior point made no progress",
+                    step,
+                );
             }
             self.take_step::<SOFT>(alpha);
             dual_scale *= 1.0 - alpha;
@@ -424,29 +429,7 @@ impl RiccatiQp {
     /// Out of iterations: infeasible if the primal residuals did not close,
     /// else the iterate as an inexact solution.
     fn out_of_iterations<const SOFT: bool>(&mut self, tol: f64, step: &mut QpStep) -> QpOutcome {
-        let ns = if SOFT { self.soft.ns } else { 0 };
-        let (np, nc) = (self.np, self.nc);
-        let mut rs_max: f64 = 0.0;
-        for n in 1..=np {
-            let r = self.node_rows_soft::<SOFT>(n, &self.ipm.dx[n]);
-            for k in 0..10 {
-                rs_max = rs_max.max(r[k] + self.ipm.sn[n][k]);
-            }
-            for g in 0..ns {
-                rs_max = rs_max.max(self.soft.s0[n][g] - self.soft.xi[n][g]);
-            }
-        }
-        for i in 0..nc {
-            let r = self.input_rows(i, &self.ipm.du[i]);
-            for k in 0..10 {
-                rs_max = rs_max.max(r[k] + self.ipm.su[i][k]);
-            }
-        }
-        if self.rows.nr > 0 {
-            rs_max = rs_max.max(self.stage_rows_primal_residual());
-        }
-        let dyn_max = self.ipm.rdyn.iter().fold(0.0f64, |a, v| a.max(v.amax()));
-        if rs_max > 1e3 * tol.max(1e-9) || dyn_max > 1e3 * tol.max(1e-9) {
+        if self.primal_residual::<SOFT>() > 1e3 * tol.max(1e-9) {
             QpOutcome::Infeasible
         } else {
             self.polish_slacks();

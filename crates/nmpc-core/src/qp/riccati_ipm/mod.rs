@@ -341,6 +341,52 @@ impl RiccatiQp {
         f
     }
 
+    /// Largest primal residual of the iterate: inequality rows `CΔ + s − b`
+    /// (signed) and the dynamics.
+    fn primal_residual<const SOFT: bool>(&self) -> f64 {
+        let ns = if SOFT { self.soft.ns } else { 0 };
+        let (np, nc) = (self.np, self.nc);
+        let mut rs_max: f64 = 0.0;
+        for n in 1..=np {
+            let r = self.node_rows_soft::<SOFT>(n, &self.ipm.dx[n]);
+            for k in 0..10 {
+                rs_max = rs_max.max(r[k] + self.ipm.sn[n][k]);
+            }
+            for g in 0..ns {
+                rs_max = rs_max.max(self.soft.s0[n][g] - self.soft.xi[n][g]);
+            }
+        }
+        for i in 0..nc {
+            let r = self.input_rows(i, &self.ipm.du[i]);
+            for k in 0..10 {
+                rs_max = rs_max.max(r[k] + self.ipm.su[i][k]);
+            }
+        }
+        if self.rows.nr > 0 {
+            rs_max = rs_max.max(self.stage_rows_primal_residual());
+        }
+        let dyn_max = self.ipm.rdyn.iter().fold(0.0f64, |a, v| a.max(v.amax()));
+        rs_max.max(dyn_max)
+    }
+
+    /// A breakdown of the interior point (factorization or no progress):
+    /// the iterate if it met the stopping test; infeasible when the primal
+    /// residuals are still open after a few iterations (an infeasible QP
+    /// drives the multipliers up until the Newton system breaks down);
+    /// else the failure.
+    fn breakdown<const SOFT: bool>(
+        &mut self,
+        acceptable: bool,
+        tol: f64,
+        e: impl Into<String>,
+        step: &mut QpStep,
+    ) -> QpOutcome {
+        if !acceptable && self.iters > 5 && self.primal_residual::<SOFT>() > 1e3 * tol.max(1e-9) {
+            return QpOutcome::Infeasible;
+        }
+        self.accept_or_fail(acceptable, e, step)
+    }
+
     /// After a breakdown of the interior point: the current iterate if it
     /// met the hard-case stopping test, else the failure.
     #[inline(never)]
