@@ -297,21 +297,17 @@ impl RiccatiQp {
     /// The stage rows' slacks (after the q slacks) and multipliers.
     fn write_stage_rows(&self, step: &mut QpStep, l: &QpLayout, with_ineq: bool) {
         let r = &self.rows;
-        let mut gi = 0;
-        for g in (0..3).filter(|&g| r.soft[g].is_some()) {
+        for (gi, g) in (0..3).filter(|&g| r.soft[g].is_some()).enumerate() {
             for j in 0..self.np {
                 step.xi[l.ns * self.np + l.nsc * j + gi] = r.xi[j][g];
                 step.y[l.xi_c_rows() + l.nsc * j + gi] = r.l0[j][g];
             }
-            gi += 1;
         }
         if with_ineq {
-            let mut ri = 0;
-            for s in (0..r.on.len()).filter(|&s| r.on[s]) {
+            for (ri, s) in (0..r.on.len()).filter(|&s| r.on[s]).enumerate() {
                 for j in 0..self.np {
                     step.y[l.contact_rows() + l.nr * j + ri] = r.l[j][s];
                 }
-                ri += 1;
             }
         }
     }
