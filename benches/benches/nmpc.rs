@@ -427,5 +427,51 @@ fn replayed_ocps(rec: &Recording, horizon: (usize, usize)) -> Vec<Ocp> {
         .collect()
 }
 
-criterion_group!(benches, bench_ticks, bench_layers);
+/// Issue #16: every contact group on (soft, as in
+/// `scenarios/flat-foot-contact.ron`: f_min 20 N, μ_c 0.6, CoP in
+/// [−0.05, 0.12] m — the flat-foot sole, so rows are active on some of the
+/// replayed paper ticks), 20x10: `nmpc/<backend>_contact/20x10`.
+fn bench_contact(c: &mut Criterion) {
+    use nmpc_core::{ContactConstraints, CopGroup, FrictionGroup, NormalForceGroup, Softness};
+    let rec = record();
+    let soft = Softness::Soft { l1: 100.0, l2: 0.0 };
+    let contact = ContactConstraints {
+        normal: Some(NormalForceGroup { f_min: 20.0, soft }),
+        friction: Some(FrictionGroup { mu: 0.6, soft }),
+        cop: Some(CopGroup {
+            heel: 0.05,
+            toe: 0.12,
+            soft,
+        }),
+    };
+    let mut group = c.benchmark_group("nmpc");
+    group.sampling_mode(SamplingMode::Flat);
+    group.sample_size(20);
+    for (name, b, prep) in variants(&rec) {
+        if !matches!(name, "sqp_converged" | "riccati_converged" | "riccati_rti") {
+            continue;
+        }
+        let mut settings = rec.settings.clone();
+        settings.solver = b.clone();
+        settings.contact = contact;
+        let mut replay = Replay::with_settings(&rec, settings, prep);
+        group.bench_function(
+            BenchmarkId::new(format!("{name}_contact"), "20x10"),
+            |bch| {
+                bch.iter_custom(|iters| {
+                    let mut total = Duration::ZERO;
+                    for _ in 0..iters {
+                        let (out, dt) = replay.tick();
+                        total += dt;
+                        black_box(out);
+                    }
+                    total
+                })
+            },
+        );
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_ticks, bench_layers, bench_contact);
 criterion_main!(benches);
