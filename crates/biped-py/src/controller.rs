@@ -17,7 +17,7 @@
 
 use biped_control::{
     BipedController, Contact, ControllerEvent, JointAngles, JointState, JointTorques, Leg,
-    LinkAngles, Output, PlantFacts, Sample,
+    LiftoffRule, LinkAngles, Output, PlantFacts, Sample,
 };
 use biped_model::{BipedModel, Phase, Vec5};
 use numpy::PyArray1;
