@@ -207,7 +207,15 @@ impl Reference {
         r.schedule[step].next_foot_x = landed_foot_world_x;
         r.schedule
             .extend(r.plans[step + 1..].iter().map(schedule_of));
-        for k in step..n {
+        // Checked densely: the step that just ended (its touchdown moved to
+        // `t_actual`) and the first step planned again (from the landing or
+        // the measured configuration). The steps after that are the gait's
+        // periodic step translated in x and t (`plan_steps` starts each from
+        // the periodic hip, the nominal trunk, a rear foot one step length
+        // behind and the full double support), the shape `Reference::new`
+        // checked for every step of the initial plan; re-checking them at
+        // each touchdown cost about 10 % of a closed-loop walk (docs/benchmarks.md).
+        for k in step..n.min(step + 2) {
             check_plan(
                 &r.model,
                 &r.plans[k],
