@@ -35,6 +35,7 @@ fn settings(stance: Leg, sample_period: f64) -> ControllerSettings {
                 },
                 torque_reference: TorqueReference::InverseDynamics,
                 limits: Limits::spec_defaults(),
+                contact: Default::default(),
                 solver: BackendSettings::Riccati(SqpSettings {
                     mode: SqpMode::Converged,
                     ..SqpSettings::default()
