@@ -10,6 +10,7 @@ mod mjcf_cmd;
 mod model_cmd;
 mod ocp_cmd;
 mod output;
+mod plot_cmd;
 mod plots;
 mod reference_cmd;
 mod report;
@@ -49,6 +50,8 @@ enum Cmd {
     Atlas(atlas::Args),
     /// Join the outputs of atlas shards.
     AtlasMerge(atlas::MergeArgs),
+    /// Draw the figures and report of `walk` from a run's files (log.csv, …).
+    Plot(plot_cmd::Args),
     /// Write the biped of a scenario as a MuJoCo model (MJCF).
     Mjcf(mjcf_cmd::Args),
     /// Run the whole test suite (adds the NLopt backend when CMake is available).
@@ -98,6 +101,7 @@ fn main() -> ExitCode {
         Cmd::Ocp(a) => ocp_cmd::run(a),
         Cmd::Solve(a) => solve_cmd::run(a),
         Cmd::Mjcf(a) => mjcf_cmd::run(a),
+        Cmd::Plot(a) => plot_cmd::run(a),
         Cmd::Atlas(a) => atlas::run(a),
         Cmd::AtlasMerge(a) => atlas::merge(a),
     };

@@ -2,13 +2,14 @@
 //! the solve time): rendered to strings, written to `DIR/plots/` and inlined
 //! into `DIR/report.html`. Never opens a window.
 
+use crate::plot_cmd::RunData;
 use biped_model::{BipedModel, Vec5};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
-use walker_sim::{LogRow, RunResult};
+use walker_sim::LogRow;
 
 /// File stems of every figure, in report order (`DIR/plots/NAME.svg`).
 pub const FIGURE_NAMES: [&str; 7] = [
@@ -56,27 +57,23 @@ type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
 #[derive(Debug, Clone, Copy)]
 pub struct Pair<'a> {
     /// Observer feedback on.
-    pub with: Option<&'a RunResult>,
+    pub with: Option<&'a RunData>,
     /// Observer feedback off.
-    pub without: Option<&'a RunResult>,
+    pub without: Option<&'a RunData>,
     /// The run the command was asked for (its limits are drawn).
-    pub primary: &'a RunResult,
+    pub primary: &'a RunData,
 }
 
 impl<'a> Pair<'a> {
     /// Sort a primary run and an optional companion by their observer feedback.
-    pub fn new(primary: &'a RunResult, companion: Option<&'a RunResult>) -> Self {
+    pub fn new(primary: &'a RunData, companion: Option<&'a RunData>) -> Self {
         let mut p = Self {
             with: None,
             without: None,
             primary,
         };
         for r in std::iter::once(primary).chain(companion) {
-            let slot = if r.summary.ndo {
-                &mut p.with
-            } else {
-                &mut p.without
-            };
+            let slot = if r.ndo() { &mut p.with } else { &mut p.without };
             if slot.is_none() {
                 *slot = Some(r);
             }
@@ -86,7 +83,7 @@ impl<'a> Pair<'a> {
 
     /// The run that lasted longest (its reference and DSP intervals are
     /// drawn: they cover the whole plotted time).
-    fn longest(&self) -> &'a RunResult {
+    fn longest(&self) -> &'a RunData {
         let mut best = self.primary;
         for r in [self.with, self.without].into_iter().flatten() {
             if r.rows.last().map(|x| x.t) > best.rows.last().map(|x| x.t) {
@@ -98,7 +95,7 @@ impl<'a> Pair<'a> {
 
     /// Runs in drawing order (without first, so the NDO run lies on top), with
     /// their colour and legend label.
-    fn runs(&self) -> Vec<(&'a RunResult, RGBColor, &'static str)> {
+    fn runs(&self) -> Vec<(&'a RunData, RGBColor, &'static str)> {
         let mut v = Vec::new();
         if let Some(r) = self.without {
             v.push((r, WITHOUT, "without NDO"));
@@ -649,7 +646,7 @@ fn tracking_error(pair: &Pair) -> Res<Figure> {
     let trace_set = |k: usize| {
         runs.iter()
             .map(|&(run, c, l)| {
-                let rms = run.summary.rms_tracking_error_deg[k];
+                let rms = run.rms_deg()[k];
                 Trace::new(
                     &format!("{l} (RMS {rms:.3}°)"),
                     c,
@@ -667,7 +664,7 @@ fn tracking_error(pair: &Pair) -> Res<Figure> {
             p.title += " — RMS ";
             p.title += &runs
                 .iter()
-                .map(|(r, _, l)| format!("{l} {:.3}°", r.summary.rms_tracking_error_deg[k]))
+                .map(|(r, _, l)| format!("{l} {:.3}°", r.rms_deg()[k]))
                 .collect::<Vec<_>>()
                 .join(", ");
         }
@@ -675,10 +672,7 @@ fn tracking_error(pair: &Pair) -> Res<Figure> {
     let legend: Vec<Legend> = runs
         .iter()
         .map(|&(r, c, l)| Legend {
-            label: format!(
-                "{l} (RMS all joints {:.3}°)",
-                r.summary.rms_tracking_error_deg_all
-            ),
+            label: format!("{l} (RMS all joints {:.3}°)", r.rms_all_deg()),
             color: c,
             width: 2,
             dashed: false,
@@ -777,8 +771,8 @@ fn disturbance(pair: &Pair) -> Res<Figure> {
         p.robust = true;
         p.zero_line = true;
     });
-    let fb = if run.summary.ndo {
-        match run.summary.disturbance_estimate_rms_error_nm {
+    let fb = if run.ndo() {
+        match run.num("disturbance_estimate_rms_error_nm") {
             Some(e) => format!("observer fed back, SSP RMS error {e:.3} N m"),
             None => "observer fed back".into(),
         }
@@ -805,12 +799,9 @@ fn solve_time(pair: &Pair) -> Res<Figure> {
         "solve time [ms]",
     );
     for (run, c, l) in pair.runs() {
-        let d = run.summary.solve_time_ms;
+        let [p50, p95, max] = run.solve_ms();
         p.traces.push(Trace::new(
-            &format!(
-                "{l} (p50 {:.2}, p95 {:.2}, max {:.2} ms)",
-                d.p50, d.p95, d.max
-            ),
+            &format!("{l} (p50 {p50:.2}, p95 {p95:.2}, max {max:.2} ms)"),
             c,
             1,
             vec![run.rows.iter().map(|r| (r.t, r.solve_ms)).collect()],

@@ -1,11 +1,12 @@
 //! `DIR/report.html`: one self-contained page per walk (summary, the figures
 //! inlined, an animation of the stick figure). No network resources.
 
+use crate::plot_cmd::RunData;
 use crate::plots::{self, Figure, Pair};
 use biped_model::{BipedModel, Vec5};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use walker_sim::{RunResult, Summary};
+use walker_sim::RunResult;
 
 /// Most frames embedded in the page.
 pub const MAX_FRAMES: usize = 1500;
@@ -22,7 +23,7 @@ pub const FRAME_COLUMNS: [&str; 14] = [
 ///
 /// # Errors
 /// The plant parameters are invalid.
-pub fn frames(r: &RunResult) -> std::io::Result<Vec<[f64; 14]>> {
+pub fn frames(r: &RunData) -> std::io::Result<Vec<[f64; 14]>> {
     let model = BipedModel::new(r.scenario.plant_params())
         .map_err(|e| std::io::Error::other(format!("plant model: {e}")))?;
     let n = r.rows.len();
@@ -142,19 +143,56 @@ fn inline_svg(svg: &str) -> String {
     }
 }
 
-fn ndo_label(s: &Summary) -> &'static str {
-    if s.ndo {
+fn ndo_label(s: &RunData) -> &'static str {
+    if s.ndo() {
         "with NDO"
     } else {
         "without NDO"
     }
 }
 
+/// A summary field formatted by `f`, or "—" when the summary lacks it
+/// (another simulator's summary.json).
+fn or_dash(s: &RunData, path: &str, f: impl Fn(f64) -> String) -> String {
+    s.num(path).map(f).unwrap_or_else(|| "—".into())
+}
+
+/// A text summary field (escaped), or "—".
+fn text(s: &RunData, path: &str) -> String {
+    s.field(path)
+        .and_then(serde_json::Value::as_str)
+        .map(esc)
+        .unwrap_or_else(|| "—".into())
+}
+
+/// A 5-vector summary field, or "—".
+fn list_of(s: &RunData, path: &str, digits: usize) -> String {
+    let v: Option<Vec<f64>> = s
+        .field(path)
+        .and_then(|v| v.as_array())
+        .and_then(|a| a.iter().map(serde_json::Value::as_f64).collect());
+    match v {
+        Some(v) if v.len() == 5 => list(&std::array::from_fn(|k| v[k]), digits),
+        _ => "—".into(),
+    }
+}
+
+/// Two or three summary fields joined by " / " (each "—" when missing).
+fn slash(s: &RunData, paths: &[&str], f: impl Fn(f64) -> String) -> String {
+    paths
+        .iter()
+        .map(|p| or_dash(s, p, &f))
+        .collect::<Vec<_>>()
+        .join(" / ")
+}
+
+fn int(v: f64) -> String {
+    format!("{v}")
+}
+
 /// The summary table: the run, and the companion if there is one.
-fn summary_table(primary: &RunResult, companion: Option<&RunResult>) -> String {
-    let runs: Vec<&Summary> = std::iter::once(&primary.summary)
-        .chain(companion.map(|c| &c.summary))
-        .collect();
+fn summary_table(primary: &RunData, companion: Option<&RunData>) -> String {
+    let runs: Vec<&RunData> = std::iter::once(primary).chain(companion).collect();
     let lim = primary.scenario.controller.limits;
     let mut h = String::from("<table class=\"summary\"><tr><th>quantity</th>");
     for (i, s) in runs.iter().enumerate() {
@@ -170,7 +208,7 @@ fn summary_table(primary: &RunResult, companion: Option<&RunResult>) -> String {
         );
     }
     h.push_str("</tr>\n");
-    let mut row = |name: &str, f: &dyn Fn(&Summary) -> String| {
+    let mut row = |name: &str, f: &dyn Fn(&RunData) -> String| {
         let _ = write!(h, "<tr><th>{}</th>", esc(name));
         for s in &runs {
             let _ = write!(h, "<td class=\"n\">{}</td>", f(s));
@@ -178,54 +216,68 @@ fn summary_table(primary: &RunResult, companion: Option<&RunResult>) -> String {
         h.push_str("</tr>\n");
     };
     row("status", &|s| {
-        format!(
-            "<span class=\"st-{}\">{}</span>",
-            esc(s.status.as_str()),
-            esc(s.status.as_str())
-        )
+        let st = text(s, "status");
+        format!("<span class=\"st-{st}\">{st}</span>")
     });
-    if runs.iter().any(|s| s.cause.is_some()) {
+    if runs.iter().any(|s| s.field("cause").is_some()) {
         row("why it is not completed", &|s| {
-            format!(
-                "<div class=\"wrap st-bad\">{}</div>",
-                s.cause.as_deref().map(esc).unwrap_or_else(|| "—".into())
-            )
+            format!("<div class=\"wrap st-bad\">{}</div>", text(s, "cause"))
         });
     }
     row("steps completed / planned", &|s| {
-        format!("{} / {}", s.steps_completed, s.steps_planned)
+        slash(s, &["steps_completed", "steps_planned"], int)
     });
-    row("simulated time [s]", &|s| format!("{:.2}", s.sim_time_s));
+    row("simulated time [s]", &|s| {
+        or_dash(s, "sim_time_s", |v| format!("{v:.2}"))
+    });
     row("RMS tracking error, all joints [deg]", &|s| {
-        format!("<b>{}</b>", f3(s.rms_tracking_error_deg_all))
+        format!("<b>{}</b>", f3(s.rms_all_deg()))
     });
     row("RMS tracking error θ1…θ5 [deg]", &|s| {
-        list(&s.rms_tracking_error_deg, 3)
+        list(&s.rms_deg(), 3)
     });
-    row(
-        "max tracking error [deg]",
-        &|s| f3(s.max_tracking_error_deg),
-    );
+    row("max tracking error [deg]", &|s| {
+        or_dash(s, "max_tracking_error_deg", f3)
+    });
     row(
         "RMS / max error against the nominal schedule (before re-phasing) [deg]",
         &|s| {
-            format!(
-                "{} / {}",
-                f3(s.rms_tracking_error_nominal_deg_all),
-                f3(s.max_tracking_error_nominal_deg)
+            slash(
+                s,
+                &[
+                    "rms_tracking_error_nominal_deg_all",
+                    "max_tracking_error_nominal_deg",
+                ],
+                f3,
             )
         },
     );
     row("touchdown timing error |Δt| mean / max [ms]", &|s| {
-        let e = s.touchdown_timing_error_ms;
-        format!("{:.1} / {:.1}", e.mean_abs, e.max_abs)
+        slash(
+            s,
+            &[
+                "touchdown_timing_error_ms.mean_abs",
+                "touchdown_timing_error_ms.max_abs",
+            ],
+            |v| format!("{v:.1}"),
+        )
     });
     row("step length error |Δx| mean / max [m]", &|s| {
-        let e = s.step_length_error_m;
-        format!("{:.4} / {:.4}", e.mean_abs, e.max_abs)
+        slash(
+            s,
+            &[
+                "step_length_error_m.mean_abs",
+                "step_length_error_m.max_abs",
+            ],
+            |v| format!("{v:.4}"),
+        )
     });
-    row("re-phasing failures", &|s| s.rephase_failures.to_string());
-    row("peak |τ1…τ5| [N m]", &|s| list(&s.peak_torque_nm, 1));
+    row("re-phasing failures", &|s| {
+        or_dash(s, "rephase_failures", int)
+    });
+    row("peak |τ1…τ5| [N m]", &|s| {
+        list_of(s, "peak_torque_nm", 1)
+    });
     row("torque limits τ1…τ5 [N m]", &|_| {
         (0..5)
             .map(|k| format!("±{:.0}", lim.tau_max[k].abs().max(lim.tau_min[k].abs())))
@@ -233,52 +285,60 @@ fn summary_table(primary: &RunResult, companion: Option<&RunResult>) -> String {
             .join(" / ")
     });
     row("plant steps with a saturated actuator", &|s| {
-        s.torque_saturation_count.to_string()
+        or_dash(s, "torque_saturation_count", int)
     });
     row("solve time p50 / p95 / max [ms]", &|s| {
-        let d = s.solve_time_ms;
-        format!("{:.2} / {:.2} / {:.2}", d.p50, d.p95, d.max)
+        let [a, b, c] = s.solve_ms();
+        format!("{a:.2} / {b:.2} / {c:.2}")
     });
     row("solver failures / not converged / fallbacks", &|s| {
-        format!(
-            "{} / {} / {}",
-            s.solver_failures, s.solver_not_converged, s.fallbacks
+        slash(
+            s,
+            &["solver_failures", "solver_not_converged", "fallbacks"],
+            int,
         )
     });
     row("mean SQP iterations per tick", &|s| {
-        format!("{:.2}", s.mean_iterations)
+        or_dash(s, "mean_iterations", |v| format!("{v:.2}"))
     });
     row("NDO estimate RMS error, SSP [N m]", &|s| {
-        s.disturbance_estimate_rms_error_nm
+        s.num("disturbance_estimate_rms_error_nm")
             .map(f3)
             .unwrap_or_else(|| "— (not fed back)".into())
     });
     row("contact violations (count / total time)", &|s| {
         format!(
-            "{} / {:.1} ms",
-            s.contact_violations,
-            s.contact_violation_time_s * 1e3
+            "{} / {}",
+            or_dash(s, "contact_violations", int),
+            or_dash(s, "contact_violation_time_s", |v| format!(
+                "{:.1} ms",
+                v * 1e3
+            ))
         )
     });
     row("joint-limit violations", &|s| {
-        s.joint_limit_violations.to_string()
+        or_dash(s, "joint_limit_violations", int)
     });
     row("soft-limit ticks / largest slack [rad]", &|s| {
-        format!("{} / {:.4}", s.soft_limit_ticks, s.max_slack_rad)
+        format!(
+            "{} / {}",
+            or_dash(s, "soft_limit_ticks", int),
+            or_dash(s, "max_slack_rad", |v| format!("{v:.4}"))
+        )
     });
     row("max centre-of-pressure offset [m]", &|s| {
-        f3(s.max_cop_offset_m)
+        or_dash(s, "max_cop_offset_m", f3)
     });
     row("real-time factor (sim / wall)", &|s| {
-        format!("{:.2}", s.real_time_factor)
+        or_dash(s, "real_time_factor", |v| format!("{v:.2}"))
     });
-    row("backend", &|s| esc(&s.backend));
+    row("backend", &|s| text(s, "backend"));
     h.push_str("</table>\n");
     h
 }
 
 /// RMS tracking error over all joints [deg] of the rows with `t <= t_max`.
-fn rms_until(r: &RunResult, t_max: f64) -> f64 {
+fn rms_until(r: &RunData, t_max: f64) -> f64 {
     let (mut sq, mut n) = (0.0, 0usize);
     for row in r.rows.iter().filter(|row| row.t <= t_max) {
         for k in 0..5 {
@@ -298,13 +358,19 @@ fn rms_until(r: &RunResult, t_max: f64) -> f64 {
 /// runs lasted differently long (one fell), the RMS over the common time span
 /// is added: the whole-run values are then not comparable.
 pub fn comparison(primary: &RunResult, companion: Option<&RunResult>) -> Option<String> {
+    let c = companion.map(RunData::from_run);
+    comparison_of(&RunData::from_run(primary), c.as_ref())
+}
+
+/// [`comparison`] of runs read from files or converted.
+pub fn comparison_of(primary: &RunData, companion: Option<&RunData>) -> Option<String> {
     let c = companion?;
-    let (with, without) = if primary.summary.ndo {
+    let (with, without) = if primary.ndo() {
         (primary, c)
     } else {
         (c, primary)
     };
-    if with.summary.ndo == without.summary.ndo {
+    if with.ndo() == without.ndo() {
         return None;
     }
     let ratio = |a: f64, b: f64| {
@@ -315,21 +381,32 @@ pub fn comparison(primary: &RunResult, companion: Option<&RunResult>) -> Option<
             "n/a".into()
         }
     };
-    let (ws, os) = (&with.summary, &without.summary);
-    let a = ws.rms_tracking_error_deg_all;
-    let b = os.rms_tracking_error_deg_all;
+    let (a, b) = (with.rms_all_deg(), without.rms_all_deg());
+    let num = |r: &RunData, k: &str| r.num(k).unwrap_or(f64::NAN);
+    let time = |r: &RunData| {
+        r.num("sim_time_s")
+            .or_else(|| r.rows.last().map(|x| x.t))
+            .unwrap_or(f64::NAN)
+    };
+    let status = |r: &RunData| {
+        r.field("status")
+            .and_then(serde_json::Value::as_str)
+            .unwrap_or("unknown")
+            .to_string()
+    };
+    let (wt, ot) = (time(with), time(without));
     let mut line = format!(
         "RMS tracking error {a:.3} deg with NDO, {b:.3} deg without NDO (without/with = {}); max error {:.3} vs {:.3} deg; status {} ({:.2} s) vs {} ({:.2} s)",
         ratio(a, b),
-        ws.max_tracking_error_deg,
-        os.max_tracking_error_deg,
-        ws.status,
-        ws.sim_time_s,
-        os.status,
-        os.sim_time_s,
+        num(with, "max_tracking_error_deg"),
+        num(without, "max_tracking_error_deg"),
+        status(with),
+        wt,
+        status(without),
+        ot,
     );
-    let t_common = ws.sim_time_s.min(os.sim_time_s);
-    if (ws.sim_time_s - os.sim_time_s).abs() > primary.scenario.simulation.control_period {
+    let t_common = wt.min(ot);
+    if (wt - ot).abs() > primary.scenario.simulation.control_period {
         let (a2, b2) = (rms_until(with, t_common), rms_until(without, t_common));
         let _ = write!(
             line,
@@ -480,12 +557,12 @@ requestAnimationFrame(loop);
 /// # Errors
 /// The plant parameters are invalid.
 pub fn html(
-    primary: &RunResult,
-    companion: Option<&RunResult>,
+    primary: &RunData,
+    companion: Option<&RunData>,
     figures: &[Figure],
 ) -> std::io::Result<String> {
     let fr = frames(primary)?;
-    let s = &primary.summary;
+    let s = primary;
     let sc = &primary.scenario;
     let mut h = String::with_capacity(1 << 20);
     let _ = write!(
@@ -498,8 +575,8 @@ pub fn html(
         "<h1>Walk report: {}</h1>\n<p>{}</p>\n<p class=\"muted\">backend {} · observer feedback {} · {} steps planned · control period {} ms · Np = {}, Nc = {} · plant mismatch trunk ×{}, legs ×{}, inertia ×{}</p>\n",
         esc(&sc.name),
         esc(&sc.description),
-        esc(&s.backend),
-        if s.ndo { "on" } else { "off" },
+        text(s, "backend"),
+        if s.ndo() { "on" } else { "off" },
         sc.gait.steps,
         sc.simulation.control_period * 1e3,
         sc.controller.horizon.np,
@@ -510,7 +587,7 @@ pub fn html(
     );
     h.push_str("<h2>Summary</h2>\n");
     h.push_str(&summary_table(primary, companion));
-    match comparison(primary, companion) {
+    match comparison_of(primary, companion) {
         Some(c) => {
             let _ = writeln!(h, "<p class=\"cmp\">{}</p>", esc(&c));
         }
@@ -522,7 +599,9 @@ pub fn html(
     let _ = write!(
         h,
         "<section id=\"animsec\">\n<h2>Animation</h2>\n<div id=\"anim\">\n<canvas id=\"cv\" width=\"780\" height=\"440\" data-steps=\"{}\"></canvas>\n<div id=\"side\">\n<div class=\"big\">t = <span id=\"vt\">0</span> s</div>\n<div class=\"big\">step <span id=\"vstep\"></span></div>\n<div class=\"big\" id=\"vphase\"></div>\n<p><span class=\"key\" style=\"background:#1f77b4\"></span>stance leg<br><span class=\"key\" style=\"background:#e4571b\"></span>swing leg<br><span class=\"key\" style=\"background:#333\"></span>trunk<br>▲ filled: stance foot<br>△ open: rear foot (double support)<br><span class=\"key\" style=\"background:rgba(31,119,180,.35);height:2px\"></span>hip path, last 2 s</p>\n<p class=\"muted\">{} ({}): the plant's joint points, {} frames; ticks every 0.1 m.<br>Space: play/pause.</p>\n</div>\n</div>\n<div id=\"controls\"><button id=\"play\">Play</button><input id=\"slider\" type=\"range\" min=\"0\" max=\"1\" step=\"0.001\" value=\"0\" aria-label=\"time\"><label>speed <select id=\"speed\"><option value=\"0.1\">0.1×</option><option value=\"0.25\">0.25×</option><option value=\"0.5\">0.5×</option><option value=\"1\" selected>1×</option><option value=\"2\">2×</option><option value=\"4\">4×</option></select></label></div>\n</section>\n",
-        s.steps_planned,
+        s.num("steps_planned")
+            .map(|v| format!("{v}"))
+            .unwrap_or_else(|| sc.gait.steps.to_string()),
         esc(&sc.name),
         ndo_label(s),
         fr.len()
@@ -558,7 +637,7 @@ pub fn html(
             "<tr><td class=\"n\">{:.4}</td><td class=\"n\">{}</td><td>{}</td><td>{}</td></tr>",
             e.t,
             e.step,
-            esc(e.kind.as_str()),
+            esc(&e.kind),
             esc(&e.detail)
         );
     }
@@ -575,6 +654,19 @@ pub fn write_report(
     dir: &Path,
     primary: &RunResult,
     companion: Option<&RunResult>,
+) -> std::io::Result<PathBuf> {
+    let c = companion.map(RunData::from_run);
+    write_report_of(dir, &RunData::from_run(primary), c.as_ref())
+}
+
+/// [`write_report`] of runs read from files (`cargo xtask plot`) or converted.
+///
+/// # Errors
+/// Plotting or writing failed.
+pub fn write_report_of(
+    dir: &Path,
+    primary: &RunData,
+    companion: Option<&RunData>,
 ) -> std::io::Result<PathBuf> {
     let figures = plots::render_all(&Pair::new(primary, companion))?;
     plots::write_all(dir, &figures)?;
@@ -688,6 +780,7 @@ pub(crate) mod tests {
             events: Vec::new(),
             ..with.clone()
         };
+        let r = RunData::from_run(&r);
         let f = frames(&r).expect("frames");
         assert!(
             f.len() <= MAX_FRAMES && f.len() > MAX_FRAMES / 2,
