@@ -30,6 +30,7 @@ control tick, as `cargo xtask walk`'s summary) and the contact events, and
 writes DIR/log.csv (the columns of walk's log.csv, one row per control
 tick; td_true, theta_ref_nominal and the phase times that MuJoCo or the
 interface do not give are NaN), DIR/events.csv and DIR/summary.json.
+Plot them as `walk` does: `cargo xtask plot --run OUT/ndo [--compare OUT/no-ndo]`.
 """
 
 from __future__ import annotations

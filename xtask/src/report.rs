@@ -302,9 +302,13 @@ fn summary_table(primary: &RunData, companion: Option<&RunData>) -> String {
         or_dash(s, "mean_iterations", |v| format!("{v:.2}"))
     });
     row("NDO estimate RMS error, SSP [N m]", &|s| {
-        s.num("disturbance_estimate_rms_error_nm")
-            .map(f3)
-            .unwrap_or_else(|| "— (not fed back)".into())
+        let key = "disturbance_estimate_rms_error_nm";
+        match (s.num(key), s.summary.get(key)) {
+            (Some(v), _) => f3(v),
+            // another simulator's summary: not known
+            (None, None) => "—".into(),
+            (None, Some(_)) => "— (not fed back)".into(),
+        }
     });
     row("contact violations (count / total time)", &|s| {
         format!(
