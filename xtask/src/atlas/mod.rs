@@ -27,7 +27,7 @@ use walker_sim::{RunOptions, Simulation};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Atlas spec (RON), e.g. atlas/push.ron.
+    /// Atlas spec (RON), e.g. atlas/paper-push.ron.
     #[arg(long)]
     spec: PathBuf,
     /// Output folder [default: out/atlas/NAME].
