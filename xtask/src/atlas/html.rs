@@ -35,15 +35,15 @@ pub fn wilson(k: usize, n: usize) -> (f64, f64) {
 }
 
 /// Bins of one axis.
-struct Bins {
+pub(super) struct Bins {
     /// Representative value (the value, or the bin centre).
-    centres: Vec<f64>,
+    pub(super) centres: Vec<f64>,
     /// Bin edges when binned by range.
     edges: Option<(f64, f64)>,
 }
 
 impl Bins {
-    fn new(values: impl Iterator<Item = f64>) -> Self {
+    pub(super) fn new(values: impl Iterator<Item = f64>) -> Self {
         let mut v: Vec<f64> = values.filter(|x| x.is_finite()).collect();
         v.sort_by(f64::total_cmp);
         v.dedup();
@@ -60,7 +60,7 @@ impl Bins {
             edges: Some((lo, hi)),
         }
     }
-    fn index(&self, x: f64) -> Option<usize> {
+    pub(super) fn index(&self, x: f64) -> Option<usize> {
         match self.edges {
             None => self.centres.iter().position(|&c| c == x),
             Some((lo, hi)) => {
@@ -69,7 +69,7 @@ impl Bins {
             }
         }
     }
-    fn label(&self, i: usize) -> String {
+    pub(super) fn label(&self, i: usize) -> String {
         short(self.centres[i])
     }
 }
@@ -97,9 +97,9 @@ fn esc(s: &str) -> String {
 }
 
 /// Backend and horizon of a row.
-type Config = (String, usize, usize);
+pub(super) type Config = (String, usize, usize);
 
-fn configs(rows: &[Row]) -> BTreeMap<Config, Vec<&Row>> {
+pub(super) fn configs(rows: &[Row]) -> BTreeMap<Config, Vec<&Row>> {
     let mut m: BTreeMap<Config, Vec<&Row>> = BTreeMap::new();
     for r in rows {
         m.entry((r.backend.clone(), r.np, r.nc))
@@ -110,7 +110,12 @@ fn configs(rows: &[Row]) -> BTreeMap<Config, Vec<&Row>> {
 }
 
 fn rate_colour(r: f64) -> String {
-    // red (0) - yellow (0.5) - green (1)
+    let c = rate_rgb(r);
+    format!("rgb({},{},{})", c[0], c[1], c[2])
+}
+
+/// red (0) - yellow (0.5) - green (1)
+pub(super) fn rate_rgb(r: f64) -> [u8; 3] {
     let lerp = |a: [f64; 3], b: [f64; 3], t: f64| {
         [0, 1, 2].map(|i| (a[i] + (b[i] - a[i]) * t).round() as u8)
     };
@@ -124,19 +129,23 @@ fn rate_colour(r: f64) -> String {
     } else {
         lerp(yel, grn, r * 2.0 - 1.0)
     };
-    format!("rgb({},{},{})", c[0], c[1], c[2])
+    c
 }
 
 fn diff_colour(d: f64) -> String {
-    // blue: the observer helps; red: it hurts
+    let m = diff_rgb(d);
+    format!("rgb({},{},{})", m[0], m[1], m[2])
+}
+
+/// blue: the observer helps; red: it hurts; white: no difference
+pub(super) fn diff_rgb(d: f64) -> [u8; 3] {
     let t = d.clamp(-1.0, 1.0).abs();
     let c = if d >= 0.0 {
         [33.0, 102.0, 172.0]
     } else {
         [178.0, 24.0, 43.0]
     };
-    let m = [0, 1, 2].map(|i| (255.0 + (c[i] - 255.0) * t).round() as u8);
-    format!("rgb({},{},{})", m[0], m[1], m[2])
+    [0, 1, 2].map(|i| (255.0 + (c[i] - 255.0) * t).round() as u8)
 }
 
 /// Commands of a cell's runs, for its `data-cmd`.
@@ -229,7 +238,7 @@ fn heat_map<'a>(
     s
 }
 
-fn rate_of(rows: &[&Row]) -> Option<f64> {
+pub(super) fn rate_of(rows: &[&Row]) -> Option<f64> {
     (!rows.is_empty())
         .then(|| rows.iter().filter(|r| r.success()).count() as f64 / rows.len() as f64)
 }
@@ -280,7 +289,7 @@ fn pair_maps(res: &Resolved, rows: &[&Row], i: usize, j: usize) -> String {
 }
 
 /// A series of a line chart: name, colour, points (x, y, optional interval).
-type Series = (String, &'static str, Vec<(f64, f64, Option<(f64, f64)>)>);
+pub(super) type Series = (String, &'static str, Vec<(f64, f64, Option<(f64, f64)>)>);
 
 fn chart(title: &str, xname: &str, yname: &str, series: &[Series], y01: bool) -> String {
     let (w, h, l, r, t, b) = (380.0, 230.0, 56.0, 12.0, 26.0, 44.0);
@@ -359,8 +368,8 @@ fn chart(title: &str, xname: &str, yname: &str, series: &[Series], y01: bool) ->
     s + "</svg>"
 }
 
-const ON: &str = "#2166ac";
-const OFF: &str = "#e08214";
+pub(super) const ON: &str = "#2166ac";
+pub(super) const OFF: &str = "#e08214";
 
 /// Success rate (Wilson) and RMS of the completed runs along axis `i`.
 fn axis_curves(res: &Resolved, rows: &[&Row], i: usize) -> String {
@@ -412,7 +421,7 @@ fn axis_curves(res: &Resolved, rows: &[&Row], i: usize) -> String {
 }
 
 /// Indices of the push-force and push-onset axes, when the atlas has both.
-fn push_axes(res: &Resolved) -> Option<(usize, usize)> {
+pub(super) fn push_axes(res: &Resolved) -> Option<(usize, usize)> {
     let n = res.axis_names();
     let f = n
         .iter()
@@ -426,6 +435,29 @@ fn push_axes(res: &Resolved) -> Option<(usize, usize)> {
 /// The survivable push at each onset: per sign, the largest |F| below which
 /// every run succeeded.
 fn boundary(res: &Resolved, rows: &[&Row], f: usize, o: usize) -> String {
+    let series = boundary_series(rows, f, o);
+    let n = res.axis_names();
+    chart(
+        "survivable push: largest force with every run walking",
+        &onset_label(res, o),
+        &n[f],
+        &series,
+        false,
+    )
+}
+
+/// The label of the onset axis `o`.
+pub(super) fn onset_label(res: &Resolved, o: usize) -> String {
+    let n = res.axis_names();
+    match res.spec.axes[o].of_step {
+        Some(k) => format!("{} (fraction of step {k})", n[o]),
+        None => n[o].clone(),
+    }
+}
+
+/// The boundary's series: per observer setting and force sign, the largest
+/// force held at each onset.
+pub(super) fn boundary_series(rows: &[&Row], f: usize, o: usize) -> Vec<Series> {
     let bf = Bins::new(rows.iter().map(|r| r.values[f]));
     let bo = Bins::new(rows.iter().map(|r| r.values[o]));
     let mut series: Vec<Series> = Vec::new();
@@ -474,18 +506,7 @@ fn boundary(res: &Resolved, rows: &[&Row], f: usize, o: usize) -> String {
             }
         }
     }
-    let n = res.axis_names();
-    let onset_label = match res.spec.axes[o].of_step {
-        Some(k) => format!("{} (fraction of step {k})", n[o]),
-        None => n[o].clone(),
-    };
-    chart(
-        "survivable push: largest force with every run walking",
-        &onset_label,
-        &n[f],
-        &series,
-        false,
-    )
+    series
 }
 
 const STYLE: &str = "body{font:14px/1.4 system-ui,sans-serif;margin:1.5em;color:#222}h1{font-size:1.4em}h2{font-size:1.15em;margin-top:1.6em}h3{font-size:1em}table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}.row{display:flex;flex-wrap:wrap;gap:12px}svg text{font-size:11px}.t{font-weight:600}.yl{text-anchor:end}.xl{text-anchor:middle}.v{text-anchor:middle;font-size:10px}.an{fill:#555}.cell{cursor:pointer}.cell:hover rect{stroke:#000;stroke-width:2}#cmd{position:sticky;bottom:0;background:#f6f6f6;border:1px solid #bbb;padding:8px;white-space:pre-wrap;min-height:2em}.note{color:#666}";

@@ -5,13 +5,14 @@
 //!
 //! Outputs in the out folder: `atlas.csv` (one row per run, appended as each
 //! run ends, rewritten in index order at the end), `atlas.json` (the spec,
-//! the base scenario, the design points and the metadata) and `atlas.html`
-//! (docs/atlas.md). A run that panics or exceeds the spec's wall-clock limit
+//! the base scenario, the design points and the metadata), `atlas.html` and
+//! its maps as SVG files in `maps/` (docs/atlas.md). A run that panics or exceeds the spec's wall-clock limit
 //! is a row with status `error`; `--resume` skips the runs already in the CSV.
 
 mod design;
 pub mod fields;
 mod html;
+mod maps;
 mod spec;
 mod table;
 
@@ -206,6 +207,7 @@ fn write_outputs(dir: &Path, res: &Resolved, rows: &[Row], f: &AtlasFile) -> Res
     table::write_all(&dir.join("atlas.csv"), &res.axis_names(), rows).map_err(io)?;
     write_json(dir, f).map_err(io)?;
     std::fs::write(dir.join("atlas.html"), html::page(res, rows)).map_err(io)?;
+    maps::write_all(dir, res, rows).map_err(io)?;
     Ok(())
 }
 
@@ -280,6 +282,21 @@ fn execute(
     Ok(rows)
 }
 
+/// The 0-based shard of `run` among `n`: `(point + setting) mod n`, where
+/// `setting` is the run's place among its point's runs (observer, backend,
+/// horizon). Consecutive points rotate the settings over the shards, so
+/// every shard gets about `1/n` of the runs of each setting (a plain `index
+/// mod n` with two observer settings and an even `n` gave each shard only
+/// one of them, NDO-off shards ending early); the merged table is the same.
+fn shard_of(res: &Resolved, run: &Run, n: usize) -> usize {
+    let per_point = res.runs.len() / res.points.len().max(1);
+    rotated_shard(run.index, run.point, per_point, n)
+}
+
+fn rotated_shard(index: usize, point: usize, per_point: usize, n: usize) -> usize {
+    (point + index % per_point.max(1)) % n.max(1)
+}
+
 pub fn run(args: Args) -> Result<(), CmdError> {
     let spec = spec::read(&args.spec)?;
     let out = args
@@ -291,7 +308,7 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     let mine: Vec<&Run> = res
         .runs
         .iter()
-        .filter(|r| shard.is_none_or(|s| r.index % s.n == s.k - 1))
+        .filter(|r| shard.is_none_or(|s| shard_of(&res, r, s.n) == s.k - 1))
         .collect();
     if args.dry_run {
         println!(
@@ -398,4 +415,33 @@ pub fn merge(args: MergeArgs) -> Result<(), CmdError> {
         )));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::rotated_shard;
+
+    #[test]
+    fn shards_mix_the_observer_settings_and_split_the_runs_evenly() {
+        // 500 points x (NDO on, off): run 2p + s is point p, setting s
+        for n in [2, 3, 4, 10] {
+            let mut count = vec![[0usize; 2]; n];
+            for i in 0..1000 {
+                count[rotated_shard(i, i / 2, 2, n)][i % 2] += 1;
+            }
+            for c in &count {
+                // every shard has both settings, each within one run of 500/n
+                for s in c {
+                    assert!(s.abs_diff(500 / n) <= 1, "n = {n}: {count:?}");
+                }
+            }
+        }
+        // one setting per point: plain round robin
+        assert_eq!(
+            (0..6)
+                .map(|i| rotated_shard(i, i, 1, 3))
+                .collect::<Vec<_>>(),
+            [0, 1, 2, 0, 1, 2]
+        );
+    }
 }
