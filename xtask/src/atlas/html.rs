@@ -124,12 +124,11 @@ pub(super) fn rate_rgb(r: f64) -> [u8; 3] {
         [254.0, 224.0, 139.0],
         [26.0, 152.0, 80.0],
     );
-    let c = if r < 0.5 {
+    if r < 0.5 {
         lerp(red, yel, r * 2.0)
     } else {
         lerp(yel, grn, r * 2.0 - 1.0)
-    };
-    c
+    }
 }
 
 fn diff_colour(d: f64) -> String {
