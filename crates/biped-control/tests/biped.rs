@@ -4,63 +4,26 @@
 //! event, never a panic) and named construction errors.
 
 use biped_control::{
-    BipedController, BuildError, Contact, ControllerEvent, ControllerSettings, JointState,
-    LawSettings, Leg, LiftoffRule, Output, Sample,
+    BipedController, BuildError, Contact, ControllerEvent, ControllerSettings, JointState, Leg,
+    LiftoffRule, Output, Sample,
 };
-use biped_model::{BipedModel, ModelParams, Phase, Vec5};
-use ndo::{Measurement, ObserverSettings};
-use nmpc_core::{
-    BackendSettings, HorizonSettings, IntegratorMethod, IntegratorSettings, Limits, NmpcSettings,
-    SqpMode, SqpSettings, TorqueReference, WeightMatrix, Weights,
-};
+use biped_model::{Phase, Vec5};
+use ndo::Measurement;
+use nmpc_core::SqpMode;
 use proptest::prelude::*;
-use traj_gen::{project_dsp_velocity, GaitParams, InitialState, Reference};
+
+mod common;
 
 fn settings(stance: Leg, sample_period: f64) -> ControllerSettings {
     ControllerSettings {
-        law: LawSettings {
-            nmpc: NmpcSettings {
-                horizon: HorizonSettings {
-                    np: 10,
-                    nc: 5,
-                    dt: 0.01,
-                },
-                integrator: IntegratorSettings {
-                    method: IntegratorMethod::Rk4,
-                    substeps: 1,
-                },
-                weights: Weights {
-                    w1: WeightMatrix::Diagonal([1e-3; 5]),
-                    w2: WeightMatrix::Diagonal([100.0; 5]),
-                },
-                torque_reference: TorqueReference::InverseDynamics,
-                limits: Limits::spec_defaults(),
-                contact: Default::default(),
-                solver: BackendSettings::Riccati(SqpSettings {
-                    mode: SqpMode::Converged,
-                    ..SqpSettings::default()
-                }),
-            },
-            observer: ObserverSettings::paper(200.0),
-            observer_feedback: true,
-            control_period: 0.01,
-        },
+        law: common::law_settings(true, SqpMode::Converged),
         sample_period,
         initial_stance: stance,
         liftoff: LiftoffRule::Scheduled,
     }
 }
 
-/// The model, the paper gait from the seed's initial condition and that
-/// condition (labels of step 0).
-fn setup() -> (BipedModel, Reference, Measurement) {
-    let model = BipedModel::new(ModelParams::default()).unwrap();
-    let mut init = InitialState::seed();
-    let v0 = project_dsp_velocity(&model, &init.theta(), &init.thetadot());
-    init.thetadot = std::array::from_fn(|k| v0[k]);
-    let reference = Reference::new(&model, &GaitParams::paper(), &init).unwrap();
-    (model, reference, Measurement::new(init.theta(), v0))
-}
+use common::setup;
 
 fn controller(stance: Leg, sample_period: f64) -> (BipedController, Measurement) {
     let (model, reference, m) = setup();

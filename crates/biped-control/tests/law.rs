@@ -3,59 +3,19 @@
 //! named construction errors.
 
 use biped_control::{ControlLaw, LawError, LawSettings, Measurement, SensorEvent, TickInput};
-use biped_model::{generalized_to_actuator, BipedModel, ModelParams, Phase, Vec5};
-use ndo::ObserverSettings;
+use biped_model::{generalized_to_actuator, Phase, Vec5};
 use nmpc_core::prediction::join;
-use nmpc_core::{
-    BackendSettings, HorizonSettings, IntegratorMethod, IntegratorSettings, Limits, NmpcSettings,
-    SqpMode, SqpSettings, TorqueReference, WeightMatrix, Weights,
-};
-use traj_gen::{project_dsp_velocity, GaitParams, InitialState, Reference};
+use nmpc_core::{Limits, SqpMode};
+
+mod common;
 
 fn settings(feedback: bool, mode: SqpMode) -> LawSettings {
-    LawSettings {
-        nmpc: NmpcSettings {
-            horizon: HorizonSettings {
-                np: 10,
-                nc: 5,
-                dt: 0.01,
-            },
-            integrator: IntegratorSettings {
-                method: IntegratorMethod::Rk4,
-                substeps: 1,
-            },
-            weights: Weights {
-                w1: WeightMatrix::Diagonal([1e-3; 5]),
-                w2: WeightMatrix::Diagonal([100.0; 5]),
-            },
-            torque_reference: TorqueReference::InverseDynamics,
-            limits: Limits::spec_defaults(),
-            solver: BackendSettings::Riccati(SqpSettings {
-                mode,
-                ..SqpSettings::default()
-            }),
-            contact: Default::default(),
-        },
-        observer: ObserverSettings::paper(200.0),
-        observer_feedback: feedback,
-        control_period: 0.01,
-    }
-}
-
-/// The model, the paper gait from the seed's initial condition (rates
-/// projected onto the rear-foot constraint), and that condition.
-fn setup() -> (BipedModel, Reference, Measurement) {
-    let model = BipedModel::new(ModelParams::default()).unwrap();
-    let mut init = InitialState::seed();
-    let v0 = project_dsp_velocity(&model, &init.theta(), &init.thetadot());
-    init.thetadot = std::array::from_fn(|k| v0[k]);
-    let reference = Reference::new(&model, &GaitParams::paper(), &init).unwrap();
-    (model, reference, Measurement::new(init.theta(), v0))
+    common::law_settings(feedback, mode)
 }
 
 /// The law at the seed's initial condition, and that condition.
 fn law(feedback: bool, mode: SqpMode) -> (ControlLaw, Measurement) {
-    let (model, reference, meas) = setup();
+    let (model, reference, meas) = common::setup();
     let law = ControlLaw::new(model, &settings(feedback, mode), reference, &meas).unwrap();
     (law, meas)
 }
@@ -135,7 +95,7 @@ fn a_touchdown_drops_the_preparation_of_the_regular_next_tick() {
 
 #[test]
 fn bad_settings_are_named() {
-    let (model, reference, m) = setup();
+    let (model, reference, m) = common::setup();
     let mut s = settings(true, SqpMode::Converged);
     s.control_period = 0.0;
     let e = ControlLaw::new(model.clone(), &s, reference.clone(), &m)

@@ -1,0 +1,54 @@
+//! What the biped-control tests share: the law's settings at a short
+//! horizon and the paper gait from the seed's initial condition.
+
+use biped_control::{LawSettings, Measurement};
+use biped_model::{BipedModel, ModelParams};
+use ndo::ObserverSettings;
+use nmpc_core::{
+    BackendSettings, HorizonSettings, IntegratorMethod, IntegratorSettings, Limits, NmpcSettings,
+    SqpMode, SqpSettings, TorqueReference, WeightMatrix, Weights,
+};
+use traj_gen::{project_dsp_velocity, GaitParams, InitialState, Reference};
+
+/// The paper's weights and limits at Np = 10, Nc = 5, the Riccati backend
+/// in `mode`, the paper observer (c = 200), feedback on or off.
+pub fn law_settings(feedback: bool, mode: SqpMode) -> LawSettings {
+    LawSettings {
+        nmpc: NmpcSettings {
+            horizon: HorizonSettings {
+                np: 10,
+                nc: 5,
+                dt: 0.01,
+            },
+            integrator: IntegratorSettings {
+                method: IntegratorMethod::Rk4,
+                substeps: 1,
+            },
+            weights: Weights {
+                w1: WeightMatrix::Diagonal([1e-3; 5]),
+                w2: WeightMatrix::Diagonal([100.0; 5]),
+            },
+            torque_reference: TorqueReference::InverseDynamics,
+            limits: Limits::spec_defaults(),
+            solver: BackendSettings::Riccati(SqpSettings {
+                mode,
+                ..SqpSettings::default()
+            }),
+            contact: Default::default(),
+        },
+        observer: ObserverSettings::paper(200.0),
+        observer_feedback: feedback,
+        control_period: 0.01,
+    }
+}
+
+/// The model, the paper gait from the seed's initial condition (rates
+/// projected onto the rear-foot constraint), and that condition.
+pub fn setup() -> (BipedModel, Reference, Measurement) {
+    let model = BipedModel::new(ModelParams::default()).unwrap();
+    let mut init = InitialState::seed();
+    let v0 = project_dsp_velocity(&model, &init.theta(), &init.thetadot());
+    init.thetadot = std::array::from_fn(|k| v0[k]);
+    let reference = Reference::new(&model, &GaitParams::paper(), &init).unwrap();
+    (model, reference, Measurement::new(init.theta(), v0))
+}
