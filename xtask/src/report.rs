@@ -645,7 +645,7 @@ pub fn html(
             esc(&e.detail)
         );
     }
-    h.push_str("</table></details>\n<p class=\"muted\">Written by <code>cargo xtask walk</code>.</p>\n</body>\n</html>\n");
+    h.push_str("</table></details>\n<p class=\"muted\">Drawn from this run's files by biped-nmpc's xtask (<code>cargo xtask walk</code> writes it; <code>cargo xtask plot --run DIR</code> draws it again).</p>\n</body>\n</html>\n");
     Ok(h)
 }
 

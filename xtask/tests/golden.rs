@@ -36,10 +36,7 @@ fn recording() -> bool {
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("biped-golden-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch(&format!("biped-golden-{name}"))
 }
 
 /// A CSV file as records of strings, without the timing columns.

@@ -17,10 +17,7 @@ const FIGURES: [&str; 7] = [
 ];
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("xtask-plot-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch(&format!("xtask-plot-{name}"))
 }
 
 /// A one-step paper walk with its companion and report (run once).

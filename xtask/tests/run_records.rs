@@ -7,10 +7,7 @@ mod common;
 use common::{root, xtask_at_root as xtask};
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("biped-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch(&format!("biped-{name}"))
 }
 
 /// log.csv without the wall-clock columns.

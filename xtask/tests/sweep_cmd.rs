@@ -14,8 +14,7 @@ fn rows(dir: &Path) -> Vec<serde_json::Value> {
 
 #[test]
 fn quick_sweep_shards_and_merge() {
-    let tmp = std::env::temp_dir().join(format!("biped-sweep-test-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
+    let tmp = common::scratch("biped-sweep-test");
     let common = [
         "sweep",
         "--quick",

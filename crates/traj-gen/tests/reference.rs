@@ -408,6 +408,46 @@ fn check_rephase(dt: f64, dx: f64) {
     assert!(close(&r.sample(t1).theta, &old.sample(t0).theta, 1e-9));
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    /// Every step from the second after a re-phased touchdown on is the old
+    /// step translated by the touchdown's time and landing-point shifts,
+    /// densely (the controller's re-phasing checks only the step that ended
+    /// and the first re-planned one, and relies on this).
+    #[test]
+    fn steps_two_after_a_rephasing_are_the_old_steps_translated(
+        k in 1usize..8,
+        dt in -0.06f64..0.05,
+        dx in -0.015f64..0.01,
+    ) {
+        let old = paper();
+        let s = old.steps()[k];
+        let mut r = old.clone();
+        r.rephase_touchdown(k, s.touchdown + dt, s.next_foot_x + dx).unwrap();
+        let (a, b) = (old.steps(), r.steps());
+        prop_assert_eq!(a.len(), b.len());
+        for j in k + 2..a.len() {
+            let (sa, sb) = (a[j], b[j]);
+            prop_assert!((sb.start - sa.start - dt).abs() < 1e-9, "step {} start", j);
+            prop_assert!((sb.touchdown - sa.touchdown - dt).abs() < 1e-9, "step {} touchdown", j);
+            // interior instants (at a phase boundary itself, a 1e-16 s shift
+            // of the schedule selects the other side)
+            for i in 0..40 {
+                let u = (f64::from(i) + 0.5) / 40.0;
+                let ta = sa.start + u * (sa.touchdown - sa.start);
+                let (x, y) = (old.sample_step(j, ta).unwrap(), r.sample_step(j, ta + dt).unwrap());
+                prop_assert_eq!((x.phase, x.step), (y.phase, y.step), "step {} at {}", j, u);
+                prop_assert!(close(&x.theta, &y.theta, 1e-9), "θ, step {} at {}", j, u);
+                prop_assert!(close(&x.thetadot, &y.thetadot, 1e-8), "θ̇, step {} at {}", j, u);
+                prop_assert!(close(&x.thetaddot, &y.thetaddot, 1e-6), "θ̈, step {} at {}", j, u);
+                prop_assert!((y.hip.x - x.hip.x - dx).abs() < 1e-9 && (y.hip.y - x.hip.y).abs() < 1e-9);
+                prop_assert!((y.stance_foot.x - x.stance_foot.x - dx).abs() < 1e-12);
+            }
+        }
+    }
+}
+
 #[test]
 fn rephase_at_the_scheduled_touchdown_changes_nothing() {
     check_rephase(0.0, 0.0);

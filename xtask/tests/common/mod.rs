@@ -41,3 +41,13 @@ pub fn stdout(o: &Output) -> String {
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
+
+/// A fresh, empty scratch folder `NAME` for one test, under Cargo's
+/// per-target temporary folder (`target/tmp`, removed by `cargo clean`),
+/// so runs leave nothing in the system's `/tmp`.
+pub fn scratch(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("create the scratch folder");
+    d
+}
