@@ -2,10 +2,12 @@
 //! scenarios/ differ only in it (and the frictionless pair from the
 //! flat-foot pair only in the joint friction), its fields are checked at
 //! load with the field named, and a centre-of-pressure group on a point foot
-//! is refused.
+//! is refused. The long-sole pair in closed loop: without the rows the foot
+//! tips over the heel at the first lift-off, with them it walks its 10 steps
+//! (docs/contact-constraints.md, "Closed loop"; ~3 s in the test profile).
 
 use std::path::PathBuf;
-use walker_sim::{FootModel, Scenario};
+use walker_sim::{FootModel, RunOptions, RunResult, RunStatus, Scenario, Simulation};
 
 fn text(name: &str) -> String {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -25,6 +27,8 @@ fn each_pair_differs_only_in_controller_contact() {
         "low-friction",
         "flat-foot-push",
         "flat-foot-frictionless",
+        "long-sole",
+        "short-steps",
     ] {
         let off = load(&format!("{base}.ron"));
         let on = load(&format!("{base}-contact.ron"));
@@ -77,4 +81,53 @@ fn bad_contact_groups_are_refused_naming_the_field() {
         .expect_err("point foot")
         .to_string();
     assert!(e.contains("controller.contact.cop"), "{e}");
+}
+
+/// The gait pairs of the closed-loop table share the plant, the gait and
+/// its periodic start, and keep the controller's sole inside the plant's.
+#[test]
+fn the_gait_pairs_keep_the_rows_inside_the_sole() {
+    for base in ["long-sole", "short-steps"] {
+        let on = load(&format!("{base}-contact.ron"));
+        let FootModel::Flat { heel, toe } = on.plant.foot else {
+            panic!("{base}: flat foot")
+        };
+        let cop = on.controller.contact.cop.unwrap();
+        assert!(cop.heel < heel && cop.toe < toe, "{base}");
+        // the same periodic start: the same gait as the reference planner's
+        let model = biped_model::BipedModel::new(on.model).unwrap();
+        let p = traj_gen::InitialState::periodic(&model, &on.gait).unwrap();
+        for k in 0..5 {
+            assert!(
+                (on.initial_state.theta_deg[k] - p.theta_deg[k]).abs() < 1e-6,
+                "{base}"
+            );
+            assert!(
+                (on.initial_state.thetadot[k] - p.thetadot[k]).abs() < 1e-6,
+                "{base}"
+            );
+        }
+    }
+}
+
+fn walk(name: &str) -> RunResult {
+    Simulation::new(&load(name), &RunOptions::default())
+        .unwrap_or_else(|e| panic!("{e}"))
+        .run(|_, _| {})
+}
+
+/// Issue #16 item 4: the rows turn `fell` into `completed` (observer on).
+#[test]
+fn the_long_sole_pair_tips_without_the_rows_and_walks_with_them() {
+    let off = walk("long-sole.ron").summary;
+    assert_eq!(off.status, RunStatus::Fell, "{:?}", off.cause);
+    let cause = off.cause.unwrap();
+    assert!(
+        cause.contains("stance foot tipped over the heel"),
+        "{cause}"
+    );
+    assert_eq!(off.steps_completed, 0);
+    let on = walk("long-sole-contact.ron").summary;
+    assert_eq!(on.status, RunStatus::Completed, "{:?}", on.cause);
+    assert_eq!((on.steps_completed, on.contact_violations), (10, 0));
 }
