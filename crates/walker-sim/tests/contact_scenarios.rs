@@ -4,7 +4,7 @@
 //! load with the field named, and a centre-of-pressure group on a point foot
 //! is refused. The long-sole pair in closed loop: without the rows the foot
 //! tips over the heel at the first lift-off, with them it walks its 10 steps
-//! (docs/contact-constraints.md, "Closed loop"; ~3 s in the test profile).
+//! (docs/contact-constraints.md, "Closed loop"; ~2 s in the test profile).
 
 use std::path::PathBuf;
 use walker_sim::{FootModel, RunOptions, RunResult, RunStatus, Scenario, Simulation};
