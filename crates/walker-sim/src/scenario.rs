@@ -37,7 +37,10 @@ pub enum ScenarioError {
 }
 
 /// Parameter mismatch of the plant relative to the nominal model ("internal
-/// disturbance", spec Section 13): factors on the nominal values.
+/// disturbance", spec Section 13): factors on the nominal values, each finite
+/// and > 0. The plant's trunk inertia is `inertia · trunk_inertia · I_trunk`,
+/// each leg link's (shank, thigh) `inertia · leg_inertia · I_link`: `inertia`
+/// is the overall factor, the per-link ones (default 1) refine it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Mismatch {
@@ -45,8 +48,18 @@ pub struct Mismatch {
     pub trunk_mass: f64,
     /// Factor on the shank and thigh masses.
     pub leg_mass: f64,
-    /// Factor on every link inertia.
+    /// Factor on every link inertia (multiplies the per-link factors).
     pub inertia: f64,
+    /// Factor on the trunk inertia, on top of `inertia` (default 1).
+    #[serde(default = "one")]
+    pub trunk_inertia: f64,
+    /// Factor on the shank and thigh inertias, on top of `inertia` (default 1).
+    #[serde(default = "one")]
+    pub leg_inertia: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 impl Mismatch {
@@ -56,6 +69,8 @@ impl Mismatch {
             trunk_mass: 1.0,
             leg_mass: 1.0,
             inertia: 1.0,
+            trunk_inertia: 1.0,
+            leg_inertia: 1.0,
         }
     }
 }
@@ -71,8 +86,8 @@ pub enum FrictionKind {
     Relative,
 }
 
-/// Joint friction `T_f,i = coulomb · s(θ̇_i) + viscous · θ̇_i`, entering the
-/// plant as `−T_f`. Inside the integrator the sign is smoothed,
+/// Joint friction `T_f,i = level · (coulomb · s(θ̇_i) + viscous · θ̇_i)`,
+/// entering the plant as `−T_f`. Inside the integrator the sign is smoothed,
 /// `s(v) = tanh(v / smoothing)`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -85,6 +100,18 @@ pub struct FrictionSettings {
     pub viscous: f64,
     /// Smoothing rate ε of the sign [rad/s] (0.01).
     pub smoothing: f64,
+    /// Friction level: a factor on both `coulomb` and `viscous` (finite,
+    /// >= 0; default 1), one field for "more or less friction" (an atlas axis).
+    #[serde(default = "one")]
+    pub level: f64,
+}
+
+impl FrictionSettings {
+    /// The Coulomb level and viscous coefficient in effect:
+    /// `(level · coulomb, level · viscous)`.
+    pub fn effective(&self) -> (f64, f64) {
+        (self.level * self.coulomb, self.level * self.viscous)
+    }
 }
 
 /// Where a push acts.
@@ -299,6 +326,11 @@ impl Scenario {
     /// The plant's (true) parameters.
     pub fn plant_params(&self) -> ModelParams {
         let m = self.plant.mismatch;
-        self.model.scaled(m.trunk_mass, m.leg_mass, m.inertia)
+        let mut p = self.model.scaled(m.trunk_mass, m.leg_mass, m.inertia);
+        // the per-link factors on top of the overall one (1 by default: exact)
+        p.trunk.inertia *= m.trunk_inertia;
+        p.shank.inertia *= m.leg_inertia;
+        p.thigh.inertia *= m.leg_inertia;
+        p
     }
 }

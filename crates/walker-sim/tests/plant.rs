@@ -23,6 +23,7 @@ fn no_friction() -> FrictionSettings {
         coulomb: 0.0,
         viscous: 0.0,
         smoothing: 0.01,
+        level: 1.0,
     }
 }
 

@@ -137,6 +137,7 @@ fn paper_variants_differ_from_paper_only_where_they_say() {
         trunk_mass: 1.2,
         leg_mass: 1.0,
         inertia: 1.1,
+        ..Mismatch::none()
     };
     assert_eq!(renamed(load("paper-mismatch.ron")), want);
 
@@ -436,6 +437,52 @@ fn non_positive_mass_is_rejected() {
         "trunk_mass: -1.2,",
         &["`plant.mismatch.trunk_mass`"],
     );
+}
+
+#[test]
+fn per_link_inertia_and_friction_level_are_checked_and_default_to_one() {
+    let paper = load("paper.ron");
+    assert_eq!(paper.plant.mismatch, Mismatch::none());
+    assert_eq!(paper.plant.friction.level, 1.0);
+    for (field, bad) in [
+        ("trunk_inertia", "0.0"),
+        ("leg_inertia", "-1.0"),
+        ("trunk_inertia", "inf"),
+    ] {
+        error_of(
+            "inertia: 1.0),",
+            &format!("inertia: 1.0, {field}: {bad}),"),
+            &[&format!("`plant.mismatch.{field}`"), "> 0"],
+        );
+    }
+    for bad in ["-0.5", "NaN"] {
+        error_of(
+            "smoothing: 0.01),",
+            &format!("smoothing: 0.01, level: {bad}),"),
+            &["`plant.friction.level`", ">= 0"],
+        );
+    }
+}
+
+#[test]
+fn the_per_link_inertia_factors_multiply_the_overall_one_link_by_link() {
+    let text = edited(
+        "inertia: 1.0),",
+        "inertia: 1.5, trunk_inertia: 2.0, leg_inertia: 0.5),",
+    );
+    let sc = Scenario::from_ron(&text, "t.ron").unwrap();
+    let (n, p) = (sc.model, sc.plant_params());
+    assert_eq!(p.trunk.inertia, n.trunk.inertia * 1.5 * 2.0);
+    assert_eq!(p.shank.inertia, n.shank.inertia * 1.5 * 0.5);
+    assert_eq!(p.thigh.inertia, n.thigh.inertia * 1.5 * 0.5);
+    // masses are untouched by the inertia factors
+    assert_eq!(
+        (p.trunk.mass, p.shank.mass, p.thigh.mass),
+        (n.trunk.mass, n.shank.mass, n.thigh.mass)
+    );
+    let text = edited("smoothing: 0.01),", "smoothing: 0.01, level: 2.5),");
+    let sc = Scenario::from_ron(&text, "t.ron").unwrap();
+    assert_eq!(sc.plant.friction.effective(), (2.5 * 5.0, 2.5 * 0.6));
 }
 
 #[test]

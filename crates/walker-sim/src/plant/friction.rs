@@ -45,6 +45,14 @@ pub(crate) struct Friction {
 
 impl Friction {
     pub(crate) fn new(settings: FrictionSettings) -> Self {
+        // the level folded into the two coefficients (level 1: unchanged, exactly)
+        let (coulomb, viscous) = settings.effective();
+        let settings = FrictionSettings {
+            coulomb,
+            viscous,
+            level: 1.0,
+            ..settings
+        };
         let s = (settings.kind == FrictionKind::Relative).then(r_matrix);
         Self { settings, s }
     }

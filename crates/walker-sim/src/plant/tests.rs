@@ -46,6 +46,7 @@ fn seed_friction(kind: FrictionKind) -> Friction {
         coulomb: 5.0,
         viscous: 0.6,
         smoothing: 0.01,
+        level: 1.0,
     })
 }
 
@@ -118,4 +119,31 @@ fn a_sticking_rate_settles_in_one_stage_and_the_start_does_not_matter() {
     let guess = Vec5::new(0.01, -0.02, -0.05, 0.0, 0.03);
     let (w, _) = fr.implicit_stage(&d, None, &pred, 0.5e-3, &guess).unwrap();
     assert!((v - w).amax() < 1e-12, "{v:?} vs {w:?}");
+}
+
+/// `level` scales both coefficients: friction at level 2 on (5, 0.6) is
+/// friction at level 1 on (10, 1.2), in the force law and in the implicit
+/// stage; level 0 is no friction.
+#[test]
+fn the_friction_level_scales_coulomb_and_viscous_together() {
+    let with = |coulomb: f64, viscous: f64, level: f64| {
+        Friction::new(FrictionSettings {
+            kind: FrictionKind::Absolute,
+            coulomb,
+            viscous,
+            smoothing: 0.01,
+            level,
+        })
+    };
+    let (a, b) = (with(5.0, 0.6, 2.0), with(10.0, 1.2, 1.0));
+    let v = Vec5::new(0.8, -0.3, 0.004, -1.1, 0.02);
+    assert_eq!(a.generalized(&v), b.generalized(&v));
+    assert_ne!(a.generalized(&v), with(5.0, 0.6, 1.0).generalized(&v));
+    let m = model();
+    let (th, _) = biped_model::seed_initial_state();
+    let d = m.mass_matrix(&th);
+    let sa = a.implicit_stage(&d, None, &v, 0.5e-3, &Vec5::zeros()).unwrap();
+    let sb = b.implicit_stage(&d, None, &v, 0.5e-3, &Vec5::zeros()).unwrap();
+    assert_eq!(sa.0, sb.0);
+    assert!(with(5.0, 0.6, 0.0).is_none());
 }

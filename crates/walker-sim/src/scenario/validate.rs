@@ -58,15 +58,21 @@ impl Scenario {
         pos(origin, "plant.mismatch.trunk_mass", mm.trunk_mass)?;
         pos(origin, "plant.mismatch.leg_mass", mm.leg_mass)?;
         pos(origin, "plant.mismatch.inertia", mm.inertia)?;
+        pos(origin, "plant.mismatch.trunk_inertia", mm.trunk_inertia)?;
+        pos(origin, "plant.mismatch.leg_inertia", mm.leg_inertia)?;
         BipedModel::new(self.plant_params())
             .map_err(|e| invalid(origin, "plant.mismatch", e.to_string()))?;
         let f = self.plant.friction;
-        for (name, v) in [("coulomb", f.coulomb), ("viscous", f.viscous)] {
+        for (name, v) in [
+            ("coulomb", f.coulomb),
+            ("viscous", f.viscous),
+            ("level", f.level),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(invalid(
                     origin,
                     &format!("plant.friction.{name}"),
-                    "must be >= 0",
+                    format!("must be a finite number >= 0, got {v}"),
                 ));
             }
         }
