@@ -1,33 +1,68 @@
-//! Setting one numeric scenario field by its dotted path
-//! (`plant.pushes[0].force[0]`, `plant.mismatch.trunk_mass`, `gait.steps`),
-//! the way `walk --set` and every atlas axis do it: the scenario is taken to
-//! its serde data model (JSON), the number at the path is replaced, and the
-//! result is read back and validated by [`Scenario::validate`], so a value the
-//! scenario refuses is refused here with the scenario's own field name.
+//! Setting one scenario field by its dotted path
+//! (`plant.pushes[0].force[0]`, `plant.mismatch.trunk_mass`, `gait.steps`,
+//! `plant.pushes[0].point`), the way `walk --set` and every atlas axis do
+//! it: the scenario is taken to its serde data model (JSON), the value at
+//! the path is replaced (a number by a number; anything else by a RON
+//! literal, [`super::literal`]), and the result is read back and validated
+//! by [`Scenario::validate`], so a value the scenario refuses is refused
+//! here with the scenario's own field name.
 
 use serde_json::Value;
 use walker_sim::Scenario;
+
+/// The value of an override.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SetValue {
+    /// A number (for a numeric field).
+    Number(f64),
+    /// A RON literal (`TrunkTop`, `true`, `Flat(heel: 0.05, toe: 0.15)`).
+    Ron(String),
+}
+
+impl std::fmt::Display for SetValue {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Number(v) => write!(f, "{v}"),
+            Self::Ron(t) => f.write_str(t),
+        }
+    }
+}
 
 /// One `path=value` override.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FieldSet {
     /// Dotted path with `[i]` indices.
     pub path: String,
-    /// The number to put there.
-    pub value: f64,
+    /// What to put there.
+    pub value: SetValue,
 }
 
-/// Parse `PATH=VALUE` (the `walk --set` form).
+impl FieldSet {
+    /// A numeric override.
+    pub fn number(path: impl Into<String>, value: f64) -> Self {
+        Self {
+            path: path.into(),
+            value: SetValue::Number(value),
+        }
+    }
+}
+
+/// Parse `PATH=VALUE` (the `walk --set` form): a number, or else a RON
+/// literal.
 pub fn parse_set(s: &str) -> Result<FieldSet, String> {
     let (p, v) = s.split_once('=').ok_or_else(|| {
         format!("expected FIELD=VALUE (e.g. plant.mismatch.trunk_mass=1.2), got `{s}`")
     })?;
-    let value: f64 = v
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{}`: `{}` is not a number", p.trim(), v.trim()))?;
+    let (p, v) = (p.trim(), v.trim());
+    if v.is_empty() {
+        return Err(format!("`{p}`: no value after `=`"));
+    }
+    let value = match v.parse::<f64>() {
+        Ok(x) => SetValue::Number(x),
+        Err(_) => SetValue::Ron(v.to_string()),
+    };
     Ok(FieldSet {
-        path: p.trim().to_string(),
+        path: p.to_string(),
         value,
     })
 }
@@ -110,12 +145,14 @@ fn slot<'a>(root: &'a mut Value, path: &str) -> Result<&'a mut Value, String> {
     Ok(cur)
 }
 
-/// Put `value` at `path` in the JSON form of a scenario. An integer field
-/// takes only whole values; only numbers are replaced.
+/// Put the number `value` at `path` in the JSON form of a scenario. An
+/// integer field takes only whole values; only numbers are replaced.
 pub fn set_json(root: &mut Value, path: &str, value: f64) -> Result<(), String> {
     let cur = slot(root, path)?;
     let Value::Number(old) = cur else {
-        return Err(format!("field `{path}` is not a number (it is {cur})"));
+        return Err(format!(
+            "field `{path}` is not a number (it is {cur}): give it as a RON literal"
+        ));
     };
     let new = if old.is_u64() || old.is_i64() {
         if value.fract() != 0.0 || !value.is_finite() || (old.is_u64() && value < 0.0) {
@@ -138,17 +175,39 @@ pub fn set_json(root: &mut Value, path: &str, value: f64) -> Result<(), String> 
     Ok(())
 }
 
+/// Put the RON literal `text` at `path` (a field that is not a number).
+fn set_literal(root: &mut Value, path: &str, text: &str) -> Result<(), String> {
+    let cur = slot(root, path)?;
+    if cur.is_number() {
+        return Err(format!("field `{path}` is a number: `{text}` is not a number"));
+    }
+    *cur = super::literal::to_json(text, cur).map_err(|e| format!("field `{path}`: {e}"))?;
+    Ok(())
+}
+
 /// The scenario with every override applied, validated. `origin` names the
-/// source in the scenario's own errors.
+/// source in the scenario's own errors; a literal of the wrong type or an
+/// unknown variant names its field.
 pub fn apply(base: &Scenario, sets: &[FieldSet], origin: &str) -> Result<Scenario, String> {
     if sets.is_empty() {
         return Ok(base.clone());
     }
     let mut v = serde_json::to_value(base).map_err(|e| format!("{origin}: {e}"))?;
     for s in sets {
-        set_json(&mut v, &s.path, s.value)?;
+        match &s.value {
+            SetValue::Number(x) => set_json(&mut v, &s.path, *x)?,
+            SetValue::Ron(t) => set_literal(&mut v, &s.path, t)?,
+        }
     }
-    let sc: Scenario = serde_json::from_value(v).map_err(|e| format!("{origin}: {e}"))?;
+    let sc: Scenario = serde_json::from_value(v).map_err(|e| {
+        // numbers keep their field's type: a type error is a literal's
+        let lits: Vec<String> = sets
+            .iter()
+            .filter(|s| matches!(s.value, SetValue::Ron(_)))
+            .map(|s| format!("`{}` = `{}`", s.path, s.value))
+            .collect();
+        format!("{origin}: {}: {e}", lits.join(", "))
+    })?;
     sc.validate(origin).map_err(|e| e.to_string())?;
     Ok(sc)
 }
@@ -194,17 +253,7 @@ mod tests {
     #[test]
     fn unknown_paths_and_refused_values_name_the_field() {
         let base = paper();
-        let err = |p: &str, v: f64| {
-            apply(
-                &base,
-                &[FieldSet {
-                    path: p.into(),
-                    value: v,
-                }],
-                "t",
-            )
-            .unwrap_err()
-        };
+        let err = |p: &str, v: f64| apply(&base, &[FieldSet::number(p, v)], "t").unwrap_err();
         let e = err("plant.mismatch.trunk_mas", 1.0);
         assert!(
             e.contains("plant.mismatch.trunk_mas") && e.contains("trunk_mass"),
@@ -224,9 +273,48 @@ mod tests {
         let e = err("plant.ground_friction", 0.0);
         assert!(e.contains("`plant.ground_friction`"), "{e}");
         assert!(parse_set("gait.steps").unwrap_err().contains("FIELD=VALUE"));
-        assert!(parse_set("gait.steps=x")
-            .unwrap_err()
-            .contains("not a number"));
+        let e = apply(&base, &[parse_set("gait.steps=x").unwrap()], "t").unwrap_err();
+        assert!(e.contains("`gait.steps` is a number"), "{e}");
+        assert!(parse_set("gait.steps=").unwrap_err().contains("no value"));
         assert!(segments("a..b").is_err() && segments("a[x]").is_err());
+    }
+
+    #[test]
+    fn a_literal_sets_an_enum_or_bool_field_and_a_bad_one_names_it() {
+        let base = paper();
+        let sets = [
+            parse_set("plant.pushes[0].point=TrunkTop").unwrap(),
+            parse_set("observer.enabled = false").unwrap(),
+            parse_set("plant.foot=Flat(heel: 0.05, toe: 0.15)").unwrap(),
+        ];
+        assert_eq!(sets[0].value, SetValue::Ron("TrunkTop".into()));
+        let sc = apply(&base, &sets, "t").unwrap();
+        assert_eq!(sc.plant.pushes[0].point, walker_sim::PushPoint::TrunkTop);
+        assert!(!sc.observer.enabled);
+        assert_eq!(
+            sc.plant.foot,
+            walker_sim::FootModel::Flat {
+                heel: 0.05,
+                toe: 0.15
+            }
+        );
+        let mut back = sc.clone();
+        back.plant.pushes[0].point = base.plant.pushes[0].point;
+        back.observer.enabled = base.observer.enabled;
+        back.plant.foot = base.plant.foot;
+        assert_eq!(back, base);
+        let e = apply(&base, &[parse_set("plant.pushes[0].point=Knee").unwrap()], "t")
+            .unwrap_err();
+        assert!(
+            e.contains("`plant.pushes[0].point` = `Knee`") && e.contains("Knee"),
+            "{e}"
+        );
+        let e = apply(&base, &[parse_set("plant.pushes[0].point=Hip(").unwrap()], "t")
+            .unwrap_err();
+        assert!(e.contains("plant.pushes[0].point"), "{e}");
+        // a refused value of a literal field: the scenario's own check
+        let e = apply(&base, &[parse_set("plant.foot=Flat(heel: -1.0, toe: 0.1)").unwrap()], "t")
+            .unwrap_err();
+        assert!(e.contains("plant.foot"), "{e}");
     }
 }

@@ -153,11 +153,14 @@ fn draw_panel(area: &Area, p: &Panel, bx: &Bins, by: &Bins, names: (&str, &str))
 }
 
 /// The heat maps of axes `i` (x) × `j` (y), side by side, as one SVG.
-fn pair_svg(rows: &[&Row], i: usize, j: usize, names: (&str, &str)) -> Res<String> {
-    let bx = Bins::new(rows.iter().map(|r| r.values[i]));
-    let by = Bins::new(rows.iter().map(|r| r.values[j]));
-    let panels = pair_panels(rows, &bx, &by, i, j);
-    let (pw, ph) = panel_size(&bx, &by);
+fn pair_svg(
+    rows: &[&Row],
+    (i, j): (usize, usize),
+    (bx, by): (&Bins, &Bins),
+    names: (&str, &str),
+) -> Res<String> {
+    let panels = pair_panels(rows, bx, by, i, j);
+    let (pw, ph) = panel_size(bx, by);
     let mut svg = String::new();
     {
         let size = (pw * panels.len().max(1) as u32, ph);
@@ -165,7 +168,7 @@ fn pair_svg(rows: &[&Row], i: usize, j: usize, names: (&str, &str)) -> Res<Strin
         root.fill(&WHITE)?;
         let areas = root.split_evenly((1, panels.len().max(1)));
         for (p, a) in panels.iter().zip(&areas) {
-            draw_panel(a, p, &bx, &by, names)?;
+            draw_panel(a, p, bx, by, names)?;
         }
         root.present()?;
     }
@@ -247,7 +250,8 @@ pub fn write_all(dir: &Path, res: &Resolved, rows: &[Row]) -> std::io::Result<Ve
         let tag = format!("{b}-{np}x{nc}");
         for i in 0..d {
             for j in i + 1..d.min(4) {
-                let svg = pair_svg(&rs, i, j, (&names[i], &names[j])).map_err(io)?;
+                let (bx, by) = (Bins::of_axis(res, &rs, i), Bins::of_axis(res, &rs, j));
+                let svg = pair_svg(&rs, (i, j), (&bx, &by), (&names[i], &names[j])).map_err(io)?;
                 let p = maps.join(format!("{tag}-success-{i}-{j}.svg"));
                 std::fs::write(&p, svg)?;
                 written.push(p);
@@ -308,6 +312,10 @@ mod tests {
         rows
     }
 
+    fn bins(rows: &[&Row], k: usize) -> Bins {
+        Bins::new(rows.iter().map(|r| r.values[k]))
+    }
+
     fn fills(svg: &str) -> Vec<String> {
         svg.match_indices("<rect")
             .map(|(i, _)| {
@@ -335,7 +343,8 @@ mod tests {
         };
         let rows = grid_rows(ok);
         let refs: Vec<&Row> = rows.iter().collect();
-        let svg = pair_svg(&refs, 0, 1, ("force", "onset")).unwrap();
+        let (bx, by) = (bins(&refs, 0), bins(&refs, 1));
+        let svg = pair_svg(&refs, (0, 1), (&bx, &by), ("force", "onset")).unwrap();
         let f = fills(&svg);
         // the white background, then 12 cells in each of 3 panels
         assert_eq!(f.len(), 1 + 3 * 12, "{f:?}");
@@ -357,7 +366,8 @@ mod tests {
             .filter(|r| r.ndo)
             .collect();
         let refs: Vec<&Row> = rows.iter().collect();
-        let f = fills(&pair_svg(&refs, 1, 0, ("onset", "force")).unwrap());
+        let (bx, by) = (bins(&refs, 1), bins(&refs, 0));
+        let f = fills(&pair_svg(&refs, (1, 0), (&bx, &by), ("onset", "force")).unwrap());
         assert_eq!(f.len(), 1 + 12);
     }
 }

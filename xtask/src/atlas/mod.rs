@@ -12,6 +12,7 @@
 mod design;
 pub mod fields;
 mod html;
+mod literal;
 mod maps;
 mod spec;
 mod table;
@@ -204,7 +205,7 @@ fn write_json(dir: &Path, f: &AtlasFile) -> std::io::Result<()> {
 /// atlas.csv (sorted), atlas.json and atlas.html.
 fn write_outputs(dir: &Path, res: &Resolved, rows: &[Row], f: &AtlasFile) -> Result<(), CmdError> {
     let io = |e: std::io::Error| CmdError::failed(format!("writing {}: {e}", dir.display()));
-    table::write_all(&dir.join("atlas.csv"), &res.axis_names(), rows).map_err(io)?;
+    table::write_all(&dir.join("atlas.csv"), &res.columns(), rows).map_err(io)?;
     write_json(dir, f).map_err(io)?;
     std::fs::write(dir.join("atlas.html"), html::page(res, rows)).map_err(io)?;
     maps::write_all(dir, res, rows).map_err(io)?;
@@ -259,8 +260,9 @@ fn execute(
     pool: &rayon::ThreadPool,
     quiet: bool,
 ) -> Result<Vec<Row>, CmdError> {
+    let axes = res.columns();
     let writer = Mutex::new(
-        table::open_append(csv_path, &res.axis_names())
+        table::open_append(csv_path, &axes)
             .map_err(|e| CmdError::failed(format!("{}: {e}", csv_path.display())))?,
     );
     let bar = progress(todo.len(), quiet);
@@ -269,7 +271,7 @@ fn execute(
             .map(|run| {
                 let row = run_one(res, run);
                 if let Ok(mut w) = writer.lock() {
-                    if let Err(e) = table::append(&mut w, &row) {
+                    if let Err(e) = table::append(&mut w, &axes, &row) {
                         bar.println(format!("warning: {}: {e}", csv_path.display()));
                     }
                 }
@@ -323,7 +325,7 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     std::fs::create_dir_all(&out)
         .map_err(|e| CmdError::failed(format!("cannot create {}: {e}", out.display())))?;
     let csv_path = out.join("atlas.csv");
-    let axes = res.axis_names();
+    let axes = res.columns();
     let mut done: Vec<Row> = Vec::new();
     if args.resume {
         check_same_atlas(&out, &res)?;
@@ -384,7 +386,7 @@ pub fn merge(args: MergeArgs) -> Result<(), CmdError> {
                 )));
             }
         }
-        let axes: Vec<String> = f.spec.axes.iter().map(|a| a.path.clone()).collect();
+        let axes = spec::columns(&f.spec.axes);
         rows.extend(table::read(&d.join("atlas.csv"), &axes).map_err(CmdError::usage)?);
         first.get_or_insert(f);
     }

@@ -1,11 +1,14 @@
 //! Atlas specs (`atlas/NAME.ron`): a base scenario, fixed overrides, axes
-//! (scenario field paths with listed values, linear or log ranges, or the
-//! ranges of a sampled design) and the comparison dimensions (observer,
-//! backend, horizon); resolved into the numbered list of runs, every one
-//! checked against the scenario before anything runs.
+//! (scenario field paths with listed values, linear or log ranges, the
+//! ranges of a sampled design, or RON literals for a non-numeric field) and
+//! the comparison dimensions (observer, backend, horizon); resolved into the
+//! numbered list of runs, every one checked against the scenario before
+//! anything runs. A categorical (`Ron`) axis's design coordinate is the
+//! index of its literal in the list.
 
 use super::design;
-use super::fields::{self, FieldSet};
+use super::table;
+use super::fields::{self, FieldSet, SetValue};
 use crate::walk_cmd::{load_scenario, parse_horizon, Backend, Horizon};
 use clap::ValueEnum;
 use rayon::prelude::*;
@@ -97,6 +100,9 @@ pub enum Values {
     Range { from: f64, to: f64 },
     /// Uniform in log between the bounds (> 0) (sampled designs).
     LogRange { from: f64, to: f64 },
+    /// These RON literals, for a field that is not a number (an enum, a
+    /// bool): `Ron(["Hip", "TrunkTop"])` (grid only: categorical).
+    Ron(Vec<String>),
 }
 
 /// How the axes are combined.
@@ -151,11 +157,50 @@ fn linspace(a: f64, b: f64, n: usize) -> Vec<f64> {
 }
 
 impl Axis {
+    /// The literals of a categorical axis.
+    pub fn literals(&self) -> Option<&[String]> {
+        match &self.values {
+            Values::Ron(l) => Some(l),
+            _ => None,
+        }
+    }
+
+    /// A design coordinate as written in atlas.csv and the `walk` command:
+    /// the literal of a categorical axis, else the number.
+    pub fn text(&self, v: f64) -> String {
+        match self.literals() {
+            Some(l) => l.get(v as usize).cloned().unwrap_or_default(),
+            None => format!("{v}"),
+        }
+    }
+
+    /// The override of a plain (not `of_step`) axis at coordinate `v`.
+    fn set(&self, v: f64) -> FieldSet {
+        FieldSet {
+            path: self.path.clone(),
+            value: match self.literals() {
+                Some(_) => SetValue::Ron(self.text(v)),
+                None => SetValue::Number(v),
+            },
+        }
+    }
+
     /// The values of a grid axis.
     fn grid_values(&self) -> Result<Vec<f64>, String> {
         let p = &self.path;
         let v = match &self.values {
             Values::List(v) => v.clone(),
+            Values::Ron(l) => {
+                if let Some((i, t)) = l.iter().enumerate().find(|(i, t)| l[..*i].contains(t)) {
+                    return Err(format!("axis `{p}`: literal `{t}` appears twice (entry {i})"));
+                }
+                if self.of_step.is_some() {
+                    return Err(format!(
+                        "axis `{p}`: of_step takes numbers (fractions), not Ron literals"
+                    ));
+                }
+                (0..l.len()).map(|i| i as f64).collect()
+            }
             &Values::Linear { from, to, count } => linspace(from, to, count),
             &Values::Log { from, to, count } => {
                 if !(from > 0.0 && to > 0.0) {
@@ -193,6 +238,9 @@ impl Axis {
             }
             Values::Range { .. } | Values::LogRange { .. } => Err(format!(
                 "axis `{p}`: bounds must be finite (and > 0 for LogRange)"
+            )),
+            Values::Ron(_) => Err(format!(
+                "axis `{p}`: a categorical axis (Ron literals) cannot be sampled;                  LatinHypercube and Sobol take numeric Range/LogRange axes only (use a Grid)"
             )),
             _ => Err(format!(
                 "axis `{p}`: a sampled design needs Range or LogRange values"
@@ -339,19 +387,10 @@ impl Resolved {
             .spec
             .fixed
             .iter()
-            .map(|f| FieldSet {
-                path: f.path.clone(),
-                value: f.value,
-            })
+            .map(|f| FieldSet::number(&f.path, f.value))
             .collect();
-        sets.push(FieldSet {
-            path: "controller.horizon.np".into(),
-            value: h.np as f64,
-        });
-        sets.push(FieldSet {
-            path: "controller.horizon.nc".into(),
-            value: h.nc as f64,
-        });
+        sets.push(FieldSet::number("controller.horizon.np", h.np as f64));
+        sets.push(FieldSet::number("controller.horizon.nc", h.nc as f64));
         let vals = &self.points[point];
         let plain = self
             .spec
@@ -359,10 +398,7 @@ impl Resolved {
             .iter()
             .zip(vals)
             .filter(|(a, _)| a.of_step.is_none());
-        sets.extend(plain.map(|(a, &v)| FieldSet {
-            path: a.path.clone(),
-            value: v,
-        }));
+        sets.extend(plain.map(|(a, &v)| a.set(v)));
         let phased: Vec<(&Axis, f64)> = self
             .spec
             .axes
@@ -384,10 +420,10 @@ impl Resolved {
                         reference.steps().len()
                     )
                 })?;
-                sets.push(FieldSet {
-                    path: a.path.clone(),
-                    value: st.start + v * (st.touchdown - st.start),
-                });
+                sets.push(FieldSet::number(
+                    &a.path,
+                    st.start + v * (st.touchdown - st.start),
+                ));
             }
         }
         Ok(sets)
@@ -402,7 +438,7 @@ impl Resolved {
                 .axes
                 .iter()
                 .zip(&self.points[point])
-                .map(|(a, v)| format!("{} = {v}", a.path))
+                .map(|(a, &v)| format!("{} = {}", a.path, a.text(v)))
                 .collect();
             format!(
                 "design point {point} ({}, {}x{})",
@@ -438,6 +474,28 @@ impl Resolved {
     pub fn axis_names(&self) -> Vec<String> {
         self.spec.axes.iter().map(|a| a.path.clone()).collect()
     }
+
+    /// The axis columns of atlas.csv (names, and literals of categorical axes).
+    pub fn columns(&self) -> Vec<table::Col> {
+        columns(&self.spec.axes)
+    }
+}
+
+/// The axis columns of atlas.csv for these axes.
+pub fn columns(axes: &[Axis]) -> Vec<table::Col> {
+    axes.iter()
+        .map(|a| table::Col {
+            name: a.path.clone(),
+            literals: a.literals().map(<[String]>::to_vec),
+        })
+        .collect()
+}
+
+impl Resolved {
+    /// Whether axis `i` is categorical.
+    pub fn categorical(&self, i: usize) -> Option<&[String]> {
+        self.spec.axes.get(i).and_then(Axis::literals)
+    }
 }
 
 /// A word for a POSIX shell: quoted when it has characters the shell reads.
@@ -461,4 +519,34 @@ pub fn digest(spec: &Spec) -> String {
         h = h.wrapping_mul(0x0000_0100_0000_01b3);
     }
     format!("{h:016x}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_ron_axis_parses_and_maps_its_coordinates_to_literals() {
+        let text = r#"Atlas(name: "t", scenario: "s.ron", axes: [
+            (path: "plant.pushes[0].point", values: Ron(["Hip", "TrunkTop"])),
+            (path: "plant.mismatch.trunk_mass", values: List([1.0, 1.2])),
+        ])"#;
+        let spec: Spec = ron::from_str(text).unwrap();
+        let a = &spec.axes[0];
+        assert_eq!(a.values, Values::Ron(vec!["Hip".into(), "TrunkTop".into()]));
+        assert_eq!(a.grid_values().unwrap(), [0.0, 1.0]);
+        assert_eq!((a.text(0.0), a.text(1.0)), ("Hip".into(), "TrunkTop".into()));
+        assert_eq!(a.set(1.0).value, SetValue::Ron("TrunkTop".into()));
+        assert_eq!(spec.axes[1].set(1.2).value, SetValue::Number(1.2));
+        assert_eq!(spec.axes[1].text(1.2), "1.2");
+        let cols = columns(&spec.axes);
+        assert_eq!(cols[0].literals.as_deref(), Some(&["Hip".to_string(), "TrunkTop".to_string()][..]));
+        assert_eq!(cols[1].literals, None);
+        // a Grid of the two axes: 4 points, the literal index fastest-last
+        assert_eq!(
+            design_points(&spec).unwrap(),
+            [[0.0, 1.0], [0.0, 1.2], [1.0, 1.0], [1.0, 1.2]]
+        );
+        assert!(a.sample(0.5).unwrap_err().contains("categorical"));
+    }
 }

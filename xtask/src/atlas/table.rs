@@ -1,5 +1,6 @@
 //! atlas.csv: one row per run, numbers in their shortest round-trip form
-//! (the file is bit-exact and reads back to the same values).
+//! (the file is bit-exact and reads back to the same values); a categorical
+//! axis's column holds its RON literal.
 
 use std::io::Write;
 use std::path::Path;
@@ -26,12 +27,40 @@ const TAIL: [&str; 16] = [
     "end",
 ];
 
+/// An axis column: its name (the field path) and, for a categorical axis,
+/// its literals (the row holds the index, the file the literal).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Col {
+    pub name: String,
+    pub literals: Option<Vec<String>>,
+}
+
+impl Col {
+    fn cell(&self, v: f64) -> String {
+        match &self.literals {
+            Some(l) => l.get(v as usize).cloned().unwrap_or_default(),
+            None => num(v),
+        }
+    }
+    fn parse(&self, s: &str) -> Result<f64, String> {
+        match &self.literals {
+            Some(l) => l
+                .iter()
+                .position(|x| x == s)
+                .map(|i| i as f64)
+                .ok_or_else(|| format!("`{s}` is not a value of axis `{}`", self.name)),
+            None => parse_num(s),
+        }
+    }
+}
+
 /// One run's row.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Row {
     pub index: usize,
     pub point: usize,
-    /// One per axis (as in the spec: a step fraction stays a fraction).
+    /// One per axis (as in the spec: a step fraction stays a fraction; a
+    /// categorical axis's literal by its index).
     pub values: Vec<f64>,
     pub backend: String,
     pub ndo: bool,
@@ -60,10 +89,10 @@ impl Row {
 }
 
 /// The header for these axes.
-pub fn header(axes: &[String]) -> Vec<String> {
+pub fn header(axes: &[Col]) -> Vec<String> {
     LEAD.iter()
         .map(|s| s.to_string())
-        .chain(axes.iter().cloned())
+        .chain(axes.iter().map(|c| c.name.clone()))
         .chain(TAIL.iter().map(|s| s.to_string()))
         .collect()
 }
@@ -77,9 +106,9 @@ fn num(v: f64) -> String {
     }
 }
 
-fn cells(r: &Row) -> Vec<String> {
+fn cells(axes: &[Col], r: &Row) -> Vec<String> {
     let mut c = vec![r.index.to_string(), r.point.to_string()];
-    c.extend(r.values.iter().map(|&v| num(v)));
+    c.extend(axes.iter().zip(&r.values).map(|(a, &v)| a.cell(v)));
     c.extend([
         r.backend.clone(),
         if r.ndo { "on" } else { "off" }.to_string(),
@@ -103,14 +132,14 @@ fn cells(r: &Row) -> Vec<String> {
 }
 
 /// Append rows to an open CSV (header written by [`create`]).
-pub fn append<W: Write>(w: &mut csv::Writer<W>, r: &Row) -> std::io::Result<()> {
-    w.write_record(cells(r))?;
+pub fn append<W: Write>(w: &mut csv::Writer<W>, axes: &[Col], r: &Row) -> std::io::Result<()> {
+    w.write_record(cells(axes, r))?;
     w.flush()
 }
 
 /// A writer that appends to `path`, writing the header when the file is new
 /// or empty.
-pub fn open_append(path: &Path, axes: &[String]) -> std::io::Result<csv::Writer<std::fs::File>> {
+pub fn open_append(path: &Path, axes: &[Col]) -> std::io::Result<csv::Writer<std::fs::File>> {
     let fresh = std::fs::metadata(path)
         .map(|m| m.len() == 0)
         .unwrap_or(true);
@@ -127,13 +156,13 @@ pub fn open_append(path: &Path, axes: &[String]) -> std::io::Result<csv::Writer<
 }
 
 /// Write all rows (sorted by the caller) to `path`, atomically.
-pub fn write_all(path: &Path, axes: &[String], rows: &[Row]) -> std::io::Result<()> {
+pub fn write_all(path: &Path, axes: &[Col], rows: &[Row]) -> std::io::Result<()> {
     let tmp = path.with_extension("csv.tmp");
     {
         let mut w = crate::output::csv_writer(std::fs::File::create(&tmp)?);
         w.write_record(header(axes))?;
         for r in rows {
-            w.write_record(cells(r))?;
+            w.write_record(cells(axes, r))?;
         }
         w.flush()?;
     }
@@ -148,7 +177,8 @@ fn parse_num(s: &str) -> Result<f64, String> {
     }
 }
 
-fn parse_row(rec: &csv::StringRecord, n_axes: usize) -> Result<Row, String> {
+fn parse_row(rec: &csv::StringRecord, axes: &[Col]) -> Result<Row, String> {
+    let n_axes = axes.len();
     let want = LEAD.len() + n_axes + TAIL.len();
     if rec.len() != want || rec.get(want - 1) != Some("end") {
         return Err(format!("{} cells, not a complete row", rec.len()));
@@ -162,8 +192,10 @@ fn parse_row(rec: &csv::StringRecord, n_axes: usize) -> Result<Row, String> {
     Ok(Row {
         index: int(0)?,
         point: int(1)?,
-        values: (2..t)
-            .map(|i| parse_num(&rec[i]))
+        values: axes
+            .iter()
+            .enumerate()
+            .map(|(k, a)| a.parse(&rec[LEAD.len() + k]))
             .collect::<Result<_, _>>()?,
         backend: rec[t].to_string(),
         ndo: &rec[t + 1] == "on",
@@ -186,7 +218,7 @@ fn parse_row(rec: &csv::StringRecord, n_axes: usize) -> Result<Row, String> {
 /// The complete rows of an atlas.csv written for these axes (a row cut short
 /// by a kill is dropped; a later duplicate of an index is dropped), sorted by
 /// index. A missing file has no rows; a file of other axes is an error.
-pub fn read(path: &Path, axes: &[String]) -> Result<Vec<Row>, String> {
+pub fn read(path: &Path, axes: &[Col]) -> Result<Vec<Row>, String> {
     let f = match std::fs::File::open(path) {
         Ok(f) => f,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
@@ -204,13 +236,13 @@ pub fn read(path: &Path, axes: &[String]) -> Result<Vec<Row>, String> {
             return Err(format!(
                 "{}: its columns are not those of this atlas (axes {})",
                 path.display(),
-                axes.join(", ")
+                axes.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ")
             ))
         }
     }
     let mut rows: Vec<Row> = recs
         .filter_map(Result::ok)
-        .filter_map(|rec| parse_row(&rec, axes.len()).ok())
+        .filter_map(|rec| parse_row(&rec, axes).ok())
         .collect();
     rows.sort_by_key(|r| r.index);
     rows.dedup_by_key(|r| r.index);
@@ -244,17 +276,48 @@ mod tests {
         }
     }
 
+    fn col(name: &str) -> Col {
+        Col {
+            name: name.into(),
+            literals: None,
+        }
+    }
+
+    #[test]
+    fn a_categorical_column_holds_the_literal_and_reads_back_to_its_index() {
+        let dir = std::env::temp_dir().join(format!("atlas-table-cat-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("atlas.csv");
+        let cat = Col {
+            name: "plant.pushes[0].point".into(),
+            literals: Some(vec!["Hip".into(), "TrunkTop".into()]),
+        };
+        let axes = vec![cat.clone(), col("c[0]")];
+        let mut r = row(0);
+        r.values[0] = 1.0;
+        write_all(&p, &axes, &[r.clone()]).unwrap();
+        let text = std::fs::read_to_string(&p).unwrap();
+        assert!(text.lines().nth(1).unwrap().starts_with("0,0,TrunkTop,"), "{text}");
+        let back = read(&p, &axes).unwrap();
+        assert_eq!(back[0].values, r.values);
+        // a literal that is not one of the axis's is not a row of this atlas
+        std::fs::write(&p, text.replace("TrunkTop", "Knee")).unwrap();
+        assert!(read(&p, &axes).unwrap().is_empty());
+        assert_eq!(cat.parse("Knee").unwrap_err(), "`Knee` is not a value of axis `plant.pushes[0].point`");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     #[test]
     fn rows_read_back_bit_for_bit_and_a_cut_row_is_dropped() {
         let dir = std::env::temp_dir().join(format!("atlas-table-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join("atlas.csv");
-        let axes = vec!["a.b".to_string(), "c[0]".to_string()];
+        let axes = vec![col("a.b"), col("c[0]")];
         let _ = std::fs::remove_file(&p);
         {
             let mut w = open_append(&p, &axes).unwrap();
             for i in [3, 1, 2, 1] {
-                append(&mut w, &row(i)).unwrap();
+                append(&mut w, &axes, &row(i)).unwrap();
             }
         }
         // a row cut in the middle by a kill
@@ -262,12 +325,12 @@ mod tests {
         text.push_str("4,2,0.3,-0.0,riccati-rti,on,20,10,compl");
         std::fs::write(&p, text).unwrap();
         let rows = read(&p, &axes).unwrap();
-        let c: Vec<Vec<String>> = rows.iter().map(cells).collect();
-        assert_eq!(c, [1, 2, 3].map(|i| cells(&row(i))));
+        let c: Vec<Vec<String>> = rows.iter().map(|r| cells(&axes, r)).collect();
+        assert_eq!(c, [1, 2, 3].map(|i| cells(&axes, &row(i))));
         assert_eq!(rows[1].fall_cause, row(2).fall_cause);
         assert!(rows[0].max_deg.is_nan());
         assert_eq!(rows[0].values[0].to_bits(), (0.1f64 + 0.2).to_bits());
-        let other = vec!["x".to_string()];
+        let other = vec![col("x")];
         assert!(read(&p, &other).unwrap_err().contains("columns"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
