@@ -18,8 +18,10 @@ pub struct Args {
     /// Override the observer feedback.
     #[arg(long, value_enum)]
     pub ndo: Option<OnOff>,
-    /// Set a numeric scenario field before the run, by its dotted path
-    /// (repeatable): `--set plant.pushes[0].force[0]=120 --set gait.steps=4`.
+    /// Set a scenario field before the run, by its dotted path (repeatable):
+    /// a number, or a RON literal for a field that is not one:
+    /// `--set plant.pushes[0].force[0]=120 --set gait.steps=4
+    /// --set plant.pushes[0].point=TrunkTop`.
     #[arg(long = "set", value_name = "FIELD=VALUE", value_parser = crate::atlas::fields::parse_set)]
     pub set: Vec<crate::atlas::fields::FieldSet>,
     /// Output folder.
