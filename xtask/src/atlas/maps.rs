@@ -90,8 +90,12 @@ fn pair_panels(rows: &[&Row], bx: &Bins, by: &Bins, i: usize, j: usize) -> Vec<P
     out
 }
 
+/// Narrowest panel [px]: room for its title and axis names over few columns
+/// (a two-literal categorical axis).
+const MIN_WIDTH: i32 = 280;
+
 fn panel_size(bx: &Bins, by: &Bins) -> (u32, u32) {
-    let w = LEFT + CELL.0 * bx.centres.len() as i32 + RIGHT;
+    let w = (LEFT + CELL.0 * bx.centres.len() as i32 + RIGHT).max(MIN_WIDTH);
     let h = TOP + CELL.1 * by.centres.len() as i32 + BOTTOM;
     (w as u32, h as u32)
 }
