@@ -124,9 +124,8 @@ fn bad_categorical_axes_are_refused_before_any_run_naming_axis_and_value() {
 #[test]
 fn the_push_point_as_an_axis_gives_two_different_rows_and_a_repeatable_command() {
     let d = tmp("cat-run");
-    // a second axis of one value: a heat map (point × mass) with clickable cells
-    let axes = format!(r#"{POINT}, (path: "plant.mismatch.trunk_mass", values: List([1.0]))"#);
-    let spec = write(&d, "point.ron", &push_spec(&axes, ""));
+    // one axis: the page has a one-row map of it, with clickable cells
+    let spec = write(&d, "point.ron", &push_spec(POINT, ""));
     let out = d.join("out");
     let o = atlas(&spec, &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

@@ -62,6 +62,15 @@ impl Bins {
         }
     }
 
+    /// One unlabelled bin at 0 (the y of a one-row map).
+    pub(in crate::atlas) fn single() -> Self {
+        Self {
+            centres: vec![0.0],
+            edges: None,
+            labels: Some(vec![String::new()]),
+        }
+    }
+
     /// The literals of a categorical axis.
     pub(in crate::atlas) fn labels(&self) -> Option<&[String]> {
         self.labels.as_deref()

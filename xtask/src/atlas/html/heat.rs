@@ -135,14 +135,23 @@ fn heat_map<'a>(
     s
 }
 
-/// The three maps (on, off, on − off) of one axis pair and configuration.
-pub(in crate::atlas) fn pair_maps(res: &Resolved, rows: &[&Row], i: usize, j: usize) -> String {
+/// The three maps (on, off, on − off) of one axis pair and configuration;
+/// with `j = None` one row of cells along axis `i` (an atlas of one axis,
+/// whose cells then still give their `walk` commands).
+pub(in crate::atlas) fn pair_maps(
+    res: &Resolved,
+    rows: &[&Row],
+    i: usize,
+    j: Option<usize>,
+) -> String {
     let names = res.axis_names();
     let bx = Bins::of_axis(res, rows, i);
-    let by = Bins::of_axis(res, rows, j);
+    let by = j.map_or_else(Bins::single, |j| Bins::of_axis(res, rows, j));
+    let yname = j.map_or("", |j| names[j].as_str());
     let mut grid: BTreeMap<(usize, usize, bool), Vec<&Row>> = BTreeMap::new();
     for r in rows {
-        if let (Some(a), Some(b)) = (bx.index(r.values[i]), by.index(r.values[j])) {
+        let y = j.map_or(0.0, |j| r.values[j]);
+        if let (Some(a), Some(b)) = (bx.index(r.values[i]), by.index(y)) {
             grid.entry((a, b, r.ndo)).or_default().push(r);
         }
     }
@@ -155,7 +164,7 @@ pub(in crate::atlas) fn pair_maps(res: &Resolved, rows: &[&Row], i: usize, j: us
             let r = rate_of(runs)?;
             Some((r, format!("{:.0}", 100.0 * r), runs.clone()))
         };
-        s += &heat_map(res, &title, &bx, &by, &names[i], &names[j], false, &cell);
+        s += &heat_map(res, &title, &bx, &by, &names[i], yname, false, &cell);
     }
     let cell = |a: usize, b: usize| {
         let on = grid.get(&(a, b, true))?;
@@ -173,7 +182,7 @@ pub(in crate::atlas) fn pair_maps(res: &Resolved, rows: &[&Row], i: usize, j: us
         &bx,
         &by,
         &names[i],
-        &names[j],
+        yname,
         true,
         &cell,
     );

@@ -136,8 +136,16 @@ pub fn page(res: &Resolved, rows: &[Row]) -> String {
                     esc(&res.spec.axes[i].path),
                     esc(&res.spec.axes[j].path)
                 );
-                h += &heat::pair_maps(res, &rs, i, j);
+                h += &heat::pair_maps(res, &rs, i, Some(j));
             }
+        }
+        if d == 1 {
+            let _ = writeln!(
+                h,
+                "<h3>Success rate along {}</h3>",
+                esc(&res.spec.axes[0].path)
+            );
+            h += &heat::pair_maps(res, &rs, 0, None);
         }
         for i in 0..d {
             let _ = writeln!(h, "<h3>Along {}</h3>", esc(&res.spec.axes[i].path));
