@@ -12,7 +12,7 @@
 //! are in [`crate::ocp::contact`]. All groups off is the default, and then
 //! the problem is exactly the one without this section.
 
-use super::problem::{invalid, SettingsError, Softness};
+use super::problem::{invalid, validate_soft, SettingsError, Softness};
 use serde::{Deserialize, Serialize};
 
 /// Unilateral normal force `F_y ≥ f_min` of every supporting foot.
@@ -99,7 +99,7 @@ impl ContactConstraints {
                     format!("must be a finite number >= 0 [N], got {}", n.f_min),
                 ));
             }
-            check_soft(&format!("{prefix}.normal.soft"), &n.soft)?;
+            validate_soft(&format!("{prefix}.normal.soft"), &n.soft, "constraint")?;
         }
         if let Some(f) = &self.friction {
             if !(f.mu.is_finite() && f.mu > 0.0) {
@@ -108,7 +108,7 @@ impl ContactConstraints {
                     format!("must be a finite number > 0, got {}", f.mu),
                 ));
             }
-            check_soft(&format!("{prefix}.friction.soft"), &f.soft)?;
+            validate_soft(&format!("{prefix}.friction.soft"), &f.soft, "constraint")?;
         }
         if let Some(c) = &self.cop {
             if !(c.heel.is_finite() && c.toe.is_finite()) {
@@ -126,28 +126,10 @@ impl ContactConstraints {
                     ),
                 ));
             }
-            check_soft(&format!("{prefix}.cop.soft"), &c.soft)?;
+            validate_soft(&format!("{prefix}.cop.soft"), &c.soft, "constraint")?;
         }
         Ok(())
     }
-}
-
-fn check_soft(field: &str, s: &Softness) -> Result<(), SettingsError> {
-    if let Some((l1, l2)) = s.penalty() {
-        if !(l1.is_finite() && l1 >= 0.0 && l2.is_finite() && l2 >= 0.0) {
-            return Err(invalid(
-                field,
-                format!("penalties must be finite and >= 0, got l1 = {l1}, l2 = {l2}"),
-            ));
-        }
-        if l1 == 0.0 && l2 == 0.0 {
-            return Err(invalid(
-                field,
-                "l1 = l2 = 0 would leave the constraint unenforced: use Hard or a positive penalty",
-            ));
-        }
-    }
-    Ok(())
 }
 
 #[cfg(test)]
@@ -205,5 +187,41 @@ mod tests {
             soft: Softness::Hard,
         });
         assert!(c.validate("c").is_ok());
+    }
+
+    #[test]
+    fn soft_penalties_are_checked_alike_for_limits_and_contact_groups() {
+        use crate::settings::problem::Limits;
+        for (l1, l2, why) in [
+            (f64::NAN, 1.0, "penalties must be finite and >= 0"),
+            (1.0, f64::INFINITY, "penalties must be finite and >= 0"),
+            (-1.0, 0.0, "penalties must be finite and >= 0"),
+            (0.0, 0.0, "l1 = l2 = 0 would leave the"),
+        ] {
+            let soft = Softness::Soft { l1, l2 };
+            let mut lim = Limits::spec_defaults();
+            lim.q_soft[3] = soft;
+            let e = lim.validate("limits").unwrap_err().to_string();
+            assert!(e.contains("`limits.q_soft[3]`") && e.contains(why), "{e}");
+            let c = ContactConstraints {
+                cop: Some(CopGroup {
+                    heel: 0.05,
+                    toe: 0.12,
+                    soft,
+                }),
+                ..Default::default()
+            };
+            let e = c.validate("contact").unwrap_err().to_string();
+            assert!(e.contains("`contact.cop.soft`") && e.contains(why), "{e}");
+        }
+        let soft = Softness::Soft { l1: 0.0, l2: 2.0 };
+        let mut lim = Limits::spec_defaults();
+        lim.q_soft[3] = soft;
+        assert!(lim.validate("limits").is_ok());
+        let c = ContactConstraints {
+            normal: Some(NormalForceGroup { f_min: 5.0, soft }),
+            ..Default::default()
+        };
+        assert!(c.validate("contact").is_ok());
     }
 }

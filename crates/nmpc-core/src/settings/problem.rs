@@ -227,24 +227,36 @@ impl Limits {
     /// Names the first bad group, e.g. `limits.q_soft[1]`.
     pub fn validate_soft(&self, prefix: &str) -> Result<(), SettingsError> {
         for k in 0..5 {
-            if let Some((l1, l2)) = self.q_soft[k].penalty() {
-                let field = format!("{prefix}.q_soft[{k}]");
-                if !(l1.is_finite() && l1 >= 0.0 && l2.is_finite() && l2 >= 0.0) {
-                    return Err(invalid(
-                        field,
-                        format!("penalties must be finite and >= 0, got l1 = {l1}, l2 = {l2}"),
-                    ));
-                }
-                if l1 == 0.0 && l2 == 0.0 {
-                    return Err(invalid(
-                        field,
-                        "l1 = l2 = 0 would leave the limit unenforced: use Hard or a positive penalty",
-                    ));
-                }
-            }
+            validate_soft(&format!("{prefix}.q_soft[{k}]"), &self.q_soft[k], "limit")?;
         }
         Ok(())
     }
+}
+
+/// Check the penalties of one soft group (a joint-limit group or a contact
+/// group): finite, ≥ 0 and not both zero; `Hard` always passes. `what`
+/// names the thing a zero penalty would leave unenforced (`limit`,
+/// `constraint`).
+///
+/// # Errors
+/// [`SettingsError`] naming `field`.
+pub(crate) fn validate_soft(field: &str, soft: &Softness, what: &str) -> Result<(), SettingsError> {
+    let Some((l1, l2)) = soft.penalty() else {
+        return Ok(());
+    };
+    if !(l1.is_finite() && l1 >= 0.0 && l2.is_finite() && l2 >= 0.0) {
+        return Err(invalid(
+            field,
+            format!("penalties must be finite and >= 0, got l1 = {l1}, l2 = {l2}"),
+        ));
+    }
+    if l1 == 0.0 && l2 == 0.0 {
+        return Err(invalid(
+            field,
+            format!("l1 = l2 = 0 would leave the {what} unenforced: use Hard or a positive penalty"),
+        ));
+    }
+    Ok(())
 }
 
 /// What the torque term of the cost is measured against (spec Section 11).
