@@ -17,9 +17,13 @@
 
 use crate::walk_cmd::Backend;
 use crate::CmdError;
-use nmpc_core::{Iterate, Ocp, OcpInstance, SolveError, SolveReport, Vec10, Vec5, Violation};
-use serde::Serialize;
+use nmpc_core::ocp::SolveRecord;
+use nmpc_core::{Iterate, Ocp, OcpInstance, SolveError, SolveReport, Vec10, Vec5};
+use std::fmt::Write as _;
 use std::path::PathBuf;
+
+/// Smallest width of the name column of the text report.
+const NAME_COLUMN: usize = 28;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -41,47 +45,6 @@ pub struct Args {
     pub json: bool,
 }
 
-/// Phase times [ms].
-#[derive(Serialize)]
-struct TimesMs {
-    linearize: f64,
-    qp: f64,
-    line_search: f64,
-    total: f64,
-}
-
-/// The `--json` output (`biped-nmpc/solve/1`, docs/ocp-schema.md).
-#[derive(Serialize)]
-struct SolveOutput<'a> {
-    schema: &'static str,
-    backend: &'a str,
-    start: &'static str,
-    t0: f64,
-    np: usize,
-    nc: usize,
-    status: &'static str,
-    cost: Option<f64>,
-    iterations: usize,
-    qp_iterations: usize,
-    function_evals: usize,
-    solve_time_ms: f64,
-    times_ms: TimesMs,
-    max_violation: Option<f64>,
-    kkt_residual: Option<f64>,
-    worst_violations: &'a [Violation],
-    /// Largest slack of the soft limits (0 when all are hard) [rad].
-    max_slack: f64,
-    worst_slacks: &'a [Violation],
-    rollout_cost: Option<f64>,
-    rollout_max_violation: Option<f64>,
-    tau: Vec<[f64; 5]>,
-    x: Vec<[f64; 10]>,
-}
-
-fn finite(v: f64) -> Option<f64> {
-    v.is_finite().then_some(v)
-}
-
 /// Read and check an instance file. Errors are usage errors (exit code 2)
 /// that name the file and the field.
 pub fn load_instance(path: &std::path::Path) -> Result<(OcpInstance, Ocp), CmdError> {
@@ -96,10 +59,6 @@ pub fn load_instance(path: &std::path::Path) -> Result<(OcpInstance, Ocp), CmdEr
     let ocp = Ocp::from_instance(&inst)
         .map_err(|e| CmdError::usage(format!("{}: invalid OCP instance: {e}", path.display())))?;
     Ok((inst, ocp))
-}
-
-fn arr5(v: &Vec5) -> [f64; 5] {
-    std::array::from_fn(|k| v[k])
 }
 
 pub fn run(args: Args) -> Result<(), CmdError> {
@@ -140,24 +99,10 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     })?;
     // the torques evaluated by a fresh single-shooting rollout: the figure to
     // compare with any other solver
-    let mut xs = vec![Vec10::zeros(); ocp.np()];
-    let (rollout_cost, rollout_viol) =
-        if it.u.len() == ocp.nc() && ocp.rollout(&mut ws, &it.u, &mut xs).is_ok() {
-            let (v, _) = ocp.violations(&it.u, &xs, None);
-            (finite(ocp.cost(&it.u, &xs)), finite(v))
-        } else {
-            (None, None)
-        };
-    emit(
-        &args,
-        args.backend.name(),
-        start,
-        &ocp,
-        &report,
-        &it,
-        rollout_cost,
-        rollout_viol,
-    )
+    let checked = SolveRecord::rollout_check(&ocp, &mut ws, &it.u);
+    let status = report.status.as_str();
+    let record = SolveRecord::new(&ocp, args.backend.name(), start, status, &report, &it, checked);
+    emit(&args, &record)
 }
 
 /// `--evaluate`: the rollout of the instance's `initial_guess`, no solve.
@@ -193,88 +138,22 @@ fn evaluate(args: &Args) -> Result<(), CmdError> {
         lambda_dyn: Vec::new(),
         valid: ok,
     };
-    emit_with_status(
-        args,
-        "evaluate",
-        "initial_guess",
-        status,
-        &ocp,
-        &report,
-        &it,
-        finite(cost),
-        finite(viol),
-    )
+    let checked = (finite(cost), finite(viol));
+    let record = SolveRecord::new(&ocp, "evaluate", "initial_guess", status, &report, &it, checked);
+    emit(args, &record)
 }
 
-fn emit(
-    args: &Args,
-    backend: &str,
-    start: &'static str,
-    ocp: &Ocp,
-    report: &SolveReport,
-    it: &Iterate,
-    rollout_cost: Option<f64>,
-    rollout_viol: Option<f64>,
-) -> Result<(), CmdError> {
-    emit_with_status(
-        args,
-        backend,
-        start,
-        report.status.as_str(),
-        ocp,
-        report,
-        it,
-        rollout_cost,
-        rollout_viol,
-    )
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
 }
 
-fn emit_with_status(
-    args: &Args,
-    backend: &str,
-    start: &'static str,
-    status: &'static str,
-    ocp: &Ocp,
-    report: &SolveReport,
-    it: &Iterate,
-    rollout_cost: Option<f64>,
-    rollout_viol: Option<f64>,
-) -> Result<(), CmdError> {
-    let out = SolveOutput {
-        schema: "biped-nmpc/solve/1",
-        backend,
-        start,
-        t0: ocp.t0,
-        np: ocp.np(),
-        nc: ocp.nc(),
-        status,
-        cost: finite(report.cost),
-        iterations: report.iterations,
-        qp_iterations: report.qp_iterations,
-        function_evals: report.function_evals,
-        solve_time_ms: report.solve_time * 1e3,
-        times_ms: TimesMs {
-            linearize: report.times.linearize * 1e3,
-            qp: report.times.qp * 1e3,
-            line_search: report.times.line_search * 1e3,
-            total: report.times.total * 1e3,
-        },
-        max_violation: finite(report.max_violation),
-        kkt_residual: finite(report.kkt_residual),
-        worst_violations: &report.worst_violations,
-        max_slack: report.max_slack,
-        worst_slacks: &report.worst_slacks,
-        rollout_cost,
-        rollout_max_violation: rollout_viol,
-        tau: it.u.iter().map(arr5).collect(),
-        x: it.x.iter().map(|x| std::array::from_fn(|k| x[k])).collect(),
-    };
+fn emit(args: &Args, record: &SolveRecord) -> Result<(), CmdError> {
     if args.json {
-        let text = serde_json::to_string(&out)
+        let text = serde_json::to_string(record)
             .map_err(|e| CmdError::failed(format!("serializing the report: {e}")))?;
         println!("{text}");
     } else {
-        print_text(args, &out);
+        print!("{}", text_report(&args.ocp, record));
     }
     Ok(())
 }
@@ -284,58 +163,161 @@ fn opt(v: Option<f64>) -> String {
         .unwrap_or_else(|| "n/a".into())
 }
 
-fn print_text(args: &Args, o: &SolveOutput) {
-    println!(
+/// The text report of `o` for the instance at `path`.
+fn text_report(path: &std::path::Path, o: &SolveRecord) -> String {
+    let mut s = String::new();
+    // a String's fmt::Write never fails
+    macro_rules! out {
+        ($($a:tt)*) => {{
+            let _ = writeln!(s, $($a)*);
+        }};
+    }
+    // one name column for the violations and the slacks, as wide as the
+    // longest name (`friction cone rear +, stage 12`), at least 28
+    let w = o
+        .worst_violations
+        .iter()
+        .chain(&o.worst_slacks)
+        .map(|v| v.name.chars().count())
+        .fold(NAME_COLUMN, usize::max);
+    out!(
         "instance          {} (t0 = {:.6} s, Np = {}, Nc = {})",
-        args.ocp.display(),
+        path.display(),
         o.t0,
         o.np,
         o.nc
     );
     if o.backend == "evaluate" {
-        println!("backend           none: --evaluate (rollout of initial_guess, no solve)");
+        out!("backend           none: --evaluate (rollout of initial_guess, no solve)");
     } else {
-        println!(
+        out!(
             "backend           {} (default settings), start {}",
             o.backend, o.start
         );
     }
-    println!("status            {}", o.status);
-    println!("cost              {}", opt(o.cost));
-    println!(
+    out!("status            {}", o.status);
+    out!("cost              {}", opt(o.cost));
+    out!(
         "iterations        {} (QP interior-point iterations {}, stage evaluations {})",
         o.iterations, o.qp_iterations, o.function_evals
     );
-    println!(
+    out!(
         "solve time        {:.3} ms (linearize {:.3}, qp {:.3}, line search {:.3})",
         o.solve_time_ms, o.times_ms.linearize, o.times_ms.qp, o.times_ms.line_search
     );
-    println!("max violation     {}", opt(o.max_violation));
-    println!("kkt residual      {}", opt(o.kkt_residual));
-    println!(
+    out!("max violation     {}", opt(o.max_violation));
+    out!("kkt residual      {}", opt(o.kkt_residual));
+    out!(
         "rollout of tau    cost {}, max limit violation {}",
         opt(o.rollout_cost),
         opt(o.rollout_max_violation)
     );
     if o.worst_violations.is_empty() {
-        println!("worst violations  none");
+        out!("worst violations  none");
     } else {
-        println!("worst violations");
-        for v in o.worst_violations {
-            println!("  {:<28} {:.3e}", v.name, v.amount);
+        out!("worst violations");
+        for v in &o.worst_violations {
+            out!("  {:<w$} {:.3e}", v.name, v.amount);
         }
     }
     if !o.worst_slacks.is_empty() {
-        println!("soft-limit slacks (largest {:.3e} rad)", o.max_slack);
-        for v in o.worst_slacks {
-            println!("  {:<28} {:.3e}", v.name, v.amount);
+        // joint-limit slacks are angles; contact slacks forces or moments
+        let unit = if o.worst_slacks.iter().all(|v| v.name.starts_with('q')) {
+            "rad"
+        } else {
+            "rad, N or N m by row"
+        };
+        out!("soft-limit slacks (largest {:.3e} {unit})", o.max_slack);
+        for v in &o.worst_slacks {
+            out!("  {:<w$} {:.3e}", v.name, v.amount);
         }
     }
-    println!("torques [N m]     (tau1 ankle, tau2 stance knee, tau3 stance hip, tau4 swing hip, tau5 swing knee)");
+    out!("torques [N m]     (tau1 ankle, tau2 stance knee, tau3 stance hip, tau4 swing hip, tau5 swing knee)");
     for (i, t) in o.tau.iter().enumerate() {
-        println!(
+        out!(
             "  tau_{i:<3} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>10.4}",
             t[0], t[1], t[2], t[3], t[4]
         );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nmpc_core::ocp::{TimesMs, SOLVE_SCHEMA};
+    use nmpc_core::Violation;
+
+    fn record(violations: &[&str], slacks: &[&str]) -> SolveRecord {
+        let named = |names: &[&str]| -> Vec<Violation> {
+            names
+                .iter()
+                .enumerate()
+                .map(|(i, n)| Violation {
+                    name: (*n).into(),
+                    amount: 1e-3 / (i + 1) as f64,
+                })
+                .collect()
+        };
+        SolveRecord {
+            schema: SOLVE_SCHEMA.into(),
+            backend: "sqp".into(),
+            start: "cold".into(),
+            t0: 0.5,
+            np: 20,
+            nc: 10,
+            status: "converged".into(),
+            cost: Some(1.0),
+            iterations: 3,
+            qp_iterations: 0,
+            function_evals: 60,
+            solve_time_ms: 1.0,
+            times_ms: TimesMs {
+                linearize: 0.5,
+                qp: 0.4,
+                line_search: 0.1,
+                total: 1.0,
+            },
+            max_violation: Some(1e-3),
+            kkt_residual: None,
+            worst_violations: named(violations),
+            max_slack: 1e-3,
+            worst_slacks: named(slacks),
+            rollout_cost: Some(1.0),
+            rollout_max_violation: Some(1e-3),
+            tau: vec![[0.0; 5]; 10],
+            x: vec![[0.0; 10]; 20],
+        }
+    }
+
+    /// Column (in characters) where the amount starts on each listed line
+    /// (the indented lines of the violation and slack sections).
+    fn amount_columns(text: &str, names: &[&str]) -> Vec<usize> {
+        text.lines()
+            .filter_map(|l| {
+                let n = names.iter().find(|n| l.starts_with(&format!("  {n} ")))?;
+                let rest = &l[2 + n.len()..];
+                Some(2 + n.chars().count() + rest.len() - rest.trim_start().len())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_name_column_fits_the_longest_contact_row_name() {
+        let long = "friction cone rear +, stage 12";
+        let longer = "centre of pressure heel slack, stage 19";
+        let viol = ["normal force, stage 3", long, "q2 lower, stage 1"];
+        let slack = ["q4 lower slack, stage 4", longer];
+        let text = text_report(std::path::Path::new("x.json"), &record(&viol, &slack));
+        let all: Vec<&str> = viol.iter().chain(&slack).copied().collect();
+        let cols = amount_columns(&text, &all);
+        assert_eq!(cols.len(), all.len(), "every row listed:\n{text}");
+        // one column for both sections, one space past the longest name
+        let want = 2 + longer.len() + 1;
+        assert!(cols.iter().all(|&c| c == want), "{cols:?} != {want}:\n{text}");
+        // short names keep the 28-character column
+        let short = ["normal force, stage 3"];
+        let text = text_report(std::path::Path::new("x.json"), &record(&short, &[]));
+        assert_eq!(amount_columns(&text, &short), vec![2 + NAME_COLUMN + 1]);
     }
 }

@@ -11,6 +11,7 @@
 //! ```
 
 use biped_model::{BipedModel, Vec5};
+use nmpc_core::ocp::SolveRecord;
 use nmpc_core::prediction::PredictionWorkspace;
 use nmpc_core::{Iterate, NmpcController, Ocp, OcpInstance, SolveError, SolveReport, Vec10};
 use numpy::ndarray::Array2;
@@ -18,7 +19,6 @@ use numpy::{IntoPyArray, PyArray1, PyArray2};
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use serde::Serialize;
 use std::path::PathBuf;
 use walker_sim::{ReferenceAdapter, Scenario, Simulation};
 
@@ -124,49 +124,26 @@ fn tick_problem(
     Ok(ctrl.ocp_for(&input, &ReferenceAdapter(sim.reference())))
 }
 
-/// Phase times [ms].
-#[derive(Serialize)]
-struct TimesMs {
-    linearize: f64,
-    qp: f64,
-    line_search: f64,
-    total: f64,
-}
-
-/// What `cargo xtask solve --json` prints (`biped-nmpc/solve/1`), less
-/// `tau` and `x`, which go to Python as numpy arrays.
-#[derive(Serialize)]
-struct SolveOutput {
-    schema: &'static str,
-    backend: &'static str,
-    start: &'static str,
-    t0: f64,
-    np: usize,
-    nc: usize,
-    status: &'static str,
-    cost: Option<f64>,
-    iterations: usize,
-    qp_iterations: usize,
-    function_evals: usize,
-    solve_time_ms: f64,
-    times_ms: TimesMs,
-    max_violation: Option<f64>,
-    kkt_residual: Option<f64>,
-    worst_violations: Vec<nmpc_core::Violation>,
-    max_slack: f64,
-    worst_slacks: Vec<nmpc_core::Violation>,
-    rollout_cost: Option<f64>,
-    rollout_max_violation: Option<f64>,
-}
-
 fn finite(v: f64) -> Option<f64> {
     v.is_finite().then_some(v)
 }
 
 /// A finished solve (or evaluation): the report and the iterate.
 struct Solved {
-    out: SolveOutput,
+    out: SolveRecord,
     it: Iterate,
+}
+
+impl Solved {
+    /// The record of `cargo xtask solve --json` (nmpc-core's [`SolveRecord`],
+    /// the same type), `tau` and `x` left empty: [`report_dict`] fills them
+    /// in from the iterate as numpy arrays (the keys keep their place).
+    fn new(out: SolveRecord, it: Iterate) -> Self {
+        let mut out = out;
+        out.tau.clear();
+        out.x.clear();
+        Self { out, it }
+    }
 }
 
 /// The rollout of `u` from the instance's `x0`, when it exists and is finite.
@@ -174,45 +151,6 @@ fn rollout(ocp: &Ocp, ws: &mut PredictionWorkspace, u: &[Vec5]) -> Option<Vec<Ve
     let mut xs = vec![Vec10::zeros(); ocp.np()];
     let ok = u.len() == ocp.nc() && ocp.rollout(ws, u, &mut xs).is_ok();
     ok.then_some(xs)
-}
-
-/// The report of `cargo xtask solve --json` from a solve's (or an
-/// evaluation's) report.
-fn output(
-    ocp: &Ocp,
-    backend: &'static str,
-    start: &'static str,
-    status: &'static str,
-    r: &SolveReport,
-    rollout: (Option<f64>, Option<f64>),
-) -> SolveOutput {
-    SolveOutput {
-        schema: "biped-nmpc/solve/1",
-        backend,
-        start,
-        t0: ocp.t0,
-        np: ocp.np(),
-        nc: ocp.nc(),
-        status,
-        cost: finite(r.cost),
-        iterations: r.iterations,
-        qp_iterations: r.qp_iterations,
-        function_evals: r.function_evals,
-        solve_time_ms: r.solve_time * 1e3,
-        times_ms: TimesMs {
-            linearize: r.times.linearize * 1e3,
-            qp: r.times.qp * 1e3,
-            line_search: r.times.line_search * 1e3,
-            total: r.times.total * 1e3,
-        },
-        max_violation: finite(r.max_violation),
-        kkt_residual: finite(r.kkt_residual),
-        worst_violations: r.worst_violations.clone(),
-        max_slack: r.max_slack,
-        worst_slacks: r.worst_slacks.clone(),
-        rollout_cost: rollout.0,
-        rollout_max_violation: rollout.1,
-    }
 }
 
 /// Solve as `cargo xtask solve --backend NAME [--cold]`: from the instance's
@@ -248,12 +186,10 @@ fn solve(inst: &OcpInstance, ocp: &Ocp, name: &'static str, cold: bool) -> PyRes
         other => BipedError::new_err(format!("{name} failed: {other}")),
     })?;
     // the torques evaluated by a fresh single-shooting rollout
-    let checked = rollout(ocp, &mut ws, &it.u).map_or((None, None), |xs| {
-        let (v, _) = ocp.violations(&it.u, &xs, None);
-        (finite(ocp.cost(&it.u, &xs)), finite(v))
-    });
-    let out = output(ocp, name, start, report.status.as_str(), &report, checked);
-    Ok(Solved { out, it })
+    let checked = SolveRecord::rollout_check(ocp, &mut ws, &it.u);
+    let status = report.status.as_str();
+    let out = SolveRecord::new(ocp, name, start, status, &report, &it, checked);
+    Ok(Solved::new(out, it))
 }
 
 /// `cargo xtask solve --evaluate`: the rollout of `u`, no solve.
@@ -276,18 +212,15 @@ fn evaluate(ocp: &Ocp, u: Vec<Vec5>) -> Solved {
     report.function_evals = ocp.np();
     report.solve_time = t.elapsed().as_secs_f64();
     let checked = (finite(report.cost), finite(report.max_violation));
-    let out = output(ocp, "evaluate", "initial_guess", status, &report, checked);
     let valid = xs.is_some();
-    let x = xs.unwrap_or_default();
-    Solved {
-        out,
-        it: Iterate {
-            u,
-            x,
-            lambda_dyn: Vec::new(),
-            valid,
-        },
-    }
+    let it = Iterate {
+        u,
+        x: xs.unwrap_or_default(),
+        lambda_dyn: Vec::new(),
+        valid,
+    };
+    let out = SolveRecord::new(ocp, "evaluate", "initial_guess", status, &report, &it, checked);
+    Solved::new(out, it)
 }
 
 /// Rows of `n` columns as an `(len, n)` array.

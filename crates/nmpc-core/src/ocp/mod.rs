@@ -24,16 +24,19 @@
 //! The files: this one holds the problem and its cost; [`stage`] evaluates
 //! and linearizes one stage, [`prediction`] integrates it, [`violations`]
 //! measures and names constraint violations and slacks, [`instance`] is the
-//! JSON form (docs/ocp-schema.md). `Ocp::from_settings` lives with the
+//! JSON form (docs/ocp-schema.md), [`record`] the JSON form of a solve's
+//! result. `Ocp::from_settings` lives with the
 //! controller's settings (`crate::settings::nmpc`), above the backends.
 
 pub mod contact;
 pub mod instance;
 pub mod prediction;
+pub mod record;
 pub mod stage;
 pub mod violations;
 
 pub use instance::{OcpInstance, StageInstance, OCP_SCHEMA, OCP_SCHEMA_V1};
+pub use record::{SolveRecord, TimesMs, SOLVE_SCHEMA};
 pub use stage::StageLinearization;
 pub use violations::Violation;
 
