@@ -172,6 +172,9 @@ fn backends() -> Vec<BackendSettings> {
             ftol_rel: 1e-14,
             xtol_rel: 1e-12,
             max_eval: 3000,
+            // the evaluation cap ends a solve, not the wall time of a
+            // loaded machine
+            time_limit: 600.0,
             ..SlsqpSettings::default()
         }));
     }
@@ -444,17 +447,10 @@ fn backends_agree_on_instances_with_active_contact_rows() {
         let (rf, _) = solve(&BackendSettings::Sqp(tight()), &free);
         assert!(r0.cost > rf.cost * (1.0 + 1e-6), "{name}: no active row");
         for (bname, (r, it)) in &results[1..] {
-            // SLSQP (quasi-Newton, single shooting, slacks as variables) is
-            // checked on the hard instances only: with soft contact groups it
-            // stops short of the optimum within its budget (3e-5 relative
-            // above it on "ssp toe soft, relaxed", ~15 % on "after impact",
-            // not converged on the exact penalty across the touchdown); a
-            // larger slack scale (XI_C_SCALE = 1) fixes the first but reports
-            // a point far above the optimum as converged on the last
-            // (measured); docs/ocp-schema.md says so
-            if *bname == "slsqp" && name.contains("soft") {
-                continue;
-            }
+            // slsqp too, on the soft instances: it starts them from the
+            // solution with the soft contact groups made hard (without that
+            // it stops far above the optimum on the exact penalty across
+            // the touchdown; src/slsqp/backend.rs)
             assert_eq!(r.status, SolveStatus::Converged, "{name}: {bname}");
             let rel = (r.cost - r0.cost).abs() / r0.cost.abs();
             assert!(

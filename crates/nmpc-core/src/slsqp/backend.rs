@@ -11,6 +11,7 @@ use crate::backend::{
 };
 use crate::ocp::prediction::PredictionWorkspace;
 use crate::ocp::Ocp;
+use crate::settings::problem::Softness;
 use crate::Vec10;
 use nlopt::{Algorithm, FailState, Nlopt, SuccessState, Target};
 use std::cell::RefCell;
@@ -249,6 +250,46 @@ fn report(
     report
 }
 
+impl SlsqpBackend {
+    /// With soft contact groups: solve the problem with those groups hard
+    /// first and, when that converges, start the soft problem from its
+    /// torques (its report is returned so that its work is counted).
+    ///
+    /// From a cold start SLSQP does not find the soft problem's optimum
+    /// when the penalty is exact: on `touchdown in horizon, exact soft` of
+    /// tests/contact.rs (l1 = 1e3, every group soft) it stops
+    /// `RoundoffLimited` without a point that meets the rows (slack scale
+    /// 1e-2 or 10) or at a point 4 to 16 times the optimal cost reported
+    /// as converged (`FtolReached`, scale 1), restarts from its own answer
+    /// included, while the hard problem converges from the same start in
+    /// 123 iterations. The likely cause: the cold start violates the rows
+    /// by tens of newtons, the QP multipliers and the L1 merit weights
+    /// reach `l1`, and the quasi-Newton matrix learnt there is far off
+    /// once the rows hold. Started at the hard solution, an exact penalty
+    /// keeps it (the slacks stay 0) and a relaxed one moves off it.
+    fn hard_contact_phase(&mut self, ocp: &Ocp, it: &mut Iterate) -> Option<SolveReport> {
+        ocp.soft_contact_groups().next()?;
+        let mut hard = ocp.clone();
+        let c = &mut hard.contact;
+        for soft in [
+            c.normal.as_mut().map(|g| &mut g.soft),
+            c.friction.as_mut().map(|g| &mut g.soft),
+            c.cop.as_mut().map(|g| &mut g.soft),
+        ]
+        .into_iter()
+        .flatten()
+        {
+            *soft = Softness::Hard;
+        }
+        let mut start = it.clone();
+        let r = self.solve(&hard, &mut start).ok()?;
+        if r.status == SolveStatus::Converged {
+            it.u = start.u;
+        }
+        Some(r)
+    }
+}
+
 impl OptimizerBackend for SlsqpBackend {
     fn name(&self) -> &'static str {
         "slsqp"
@@ -267,9 +308,14 @@ impl OptimizerBackend for SlsqpBackend {
             let mut ws = PredictionWorkspace::new(&ocp.model);
             cold_start(ocp, &mut ws, it);
         }
+        let hard_phase = self.hard_contact_phase(ocp, it);
         let cell = RefCell::new(Eval::new(ocp));
         let (result, x, contradictory) = self.run_nlopt(ocp, it, &cell, n)?;
         let mut ev = cell.into_inner();
+        if let Some(h) = &hard_phase {
+            ev.evals += h.function_evals;
+            ev.time_linearize += h.times.linearize;
+        }
         let mut status = nlopt_status(result, contradictory, &ev);
         let evaluated = evaluate_result(ocp, &mut ev, &x[..nu], &mut status);
         Ok(report(ocp, it, &ev, evaluated, status, t0))

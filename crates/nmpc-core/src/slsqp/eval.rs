@@ -34,8 +34,19 @@ pub(super) const ACCEPT: f64 = 1e-5;
 /// the hard problem's steps exactly; 1e-3 stops 3.6e-6 (relative) above
 /// the optimum when every group is soft, 1e-2 and 1 far above it.
 const XI_SCALE: f64 = 1e-4;
-/// Scale of the contact slacks (in N or N m, not rad), for the same reason.
-const XI_C_SCALE: f64 = 1e-2;
+/// Scale of the contact slacks `ξc` (in N or N m, not rad). The joint-limit
+/// argument above does not carry over: a contact slack that is used at the
+/// optimum (a relaxed penalty) has true curvature `2 l2` (often 0) against
+/// the `1 / XI_C_SCALE²` of the initial Hessian, and with a small scale
+/// BFGS needs hundreds of iterations to unlearn it. Measured on the soft
+/// instances of tests/contact.rs (`ssp toe soft, relaxed`: l1 1e-5, l2
+/// 1e-6; `after impact all groups soft`: l1 1e-4, l2 0), started at the
+/// hard problem's solution (see `backend`): 1e-2 converges with torques
+/// 1.7e-4 N m from the optimum on the second, 1 within 2.1e-6 N m on both
+/// (395 and 514 iterations after the hard phase), 10 faster (113, 129) but stops
+/// (`RoundoffLimited`) 7e-6 relative above the optimum on the exact penalty
+/// across the touchdown (l1 1e3).
+const XI_C_SCALE: f64 = 1.0;
 
 /// Shared evaluation cache: one rollout with sensitivities serves the
 /// objective and the constraints at the same torques. All buffers are

@@ -11,11 +11,13 @@
 //!
 //! ```text
 //! min  f(τ, ξ) = Σ_i ‖τ_i − τ_ref,i‖²_W1 + Σ_j ‖θ_j(τ) − θ_d,j‖²_W2
-//!              + Σ_{j,s} l1_s ξ_{j,s} + l2_s ξ_{j,s}²
+//!              + Σ_{j,s} l1_s ξ_{j,s} + l2_s ξ_{j,s}²  + Σ_{j,g} l1_g ξc_{j,g} + l2_g ξc_{j,g}²
 //! s.t. (R θ_j(τ))_k − q_max,k − ξ_{j,s} ≤ 0
 //!      q_min,k − (R θ_j(τ))_k − ξ_{j,s} ≤ 0    (one vector constraint, 10 Np rows;
 //!                                              no ξ in the rows of a hard group k)
-//!      τ_min ≤ τ ≤ τ_max,  ξ ≥ 0                (NLopt box bounds, ξ unbounded above)
+//!      g_r(x_j(τ), τ_σ(j)) − ξc_{j,g(r)} ≤ 0   (contact rows of stage j = 0..Np−1 at its
+//!                                              start node, nr Np; no ξc when hard)
+//!      τ_min ≤ τ ≤ τ_max,  ξ, ξc ≥ 0            (NLopt box bounds, unbounded above)
 //! ```
 //!
 //! where `s` is the slot of soft group `k`, with penalty weights `l1_s`, `l2_s`.
@@ -25,6 +27,22 @@
 //! the QP trades slack against its penalty at weight `l1`). The slacks start
 //! at 0, so that with an exact penalty SLSQP takes the steps of the hard
 //! problem while the QP multipliers stay below `l1`.
+//!
+//! The contact rows (`nr` per stage, `crate::ocp::contact`) are a second
+//! vector constraint, `g_r(x_j, τ_σ(j)) − ξc_{j,g} ≤ 0` with one slack
+//! `ξc_{j,g} ≥ 0` per stage and soft contact group `g` after the limit
+//! slacks in `z`, penalty `l1_g ξc + l2_g ξc²`, seen unscaled by NLopt
+//! (scale 1 in N or N m; `eval`'s `XI_C_SCALE` has the measurements). With
+//! soft contact groups the solve has two phases: SLSQP first solves the
+//! problem with those groups hard and, when that converges, the soft problem
+//! from its torques (slacks 0); otherwise the soft problem from the
+//! caller's start. From a cold start SLSQP stops far above the optimum on
+//! an exact contact penalty (`SlsqpBackend::hard_contact_phase`). The
+//! report counts the evaluations and iterations of both phases. Measured
+//! on the soft instances of tests/contact.rs, whose agreement test now
+//! covers them: costs within 1.7e-12 relative of `sqp`, torques within
+//! 3.3e-6 N m (`ssp toe soft, relaxed` 493 iterations, `after impact all
+//! groups soft` 604, `touchdown in horizon, exact soft` 124).
 //!
 //! The returned `Iterate` holds the torques and their rollout only: at given
 //! states the best slack is the excess, so the report's cost is `Ocp::cost`
