@@ -101,7 +101,15 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     // compare with any other solver
     let checked = SolveRecord::rollout_check(&ocp, &mut ws, &it.u);
     let status = report.status.as_str();
-    let record = SolveRecord::new(&ocp, args.backend.name(), start, status, &report, &it, checked);
+    let record = SolveRecord::new(
+        &ocp,
+        args.backend.name(),
+        start,
+        status,
+        &report,
+        &it,
+        checked,
+    );
     emit(&args, &record)
 }
 
@@ -139,7 +147,15 @@ fn evaluate(args: &Args) -> Result<(), CmdError> {
         valid: ok,
     };
     let checked = (finite(cost), finite(viol));
-    let record = SolveRecord::new(&ocp, "evaluate", "initial_guess", status, &report, &it, checked);
+    let record = SolveRecord::new(
+        &ocp,
+        "evaluate",
+        "initial_guess",
+        status,
+        &report,
+        &it,
+        checked,
+    );
     emit(args, &record)
 }
 
@@ -192,18 +208,24 @@ fn text_report(path: &std::path::Path, o: &SolveRecord) -> String {
     } else {
         out!(
             "backend           {} (default settings), start {}",
-            o.backend, o.start
+            o.backend,
+            o.start
         );
     }
     out!("status            {}", o.status);
     out!("cost              {}", opt(o.cost));
     out!(
         "iterations        {} (QP interior-point iterations {}, stage evaluations {})",
-        o.iterations, o.qp_iterations, o.function_evals
+        o.iterations,
+        o.qp_iterations,
+        o.function_evals
     );
     out!(
         "solve time        {:.3} ms (linearize {:.3}, qp {:.3}, line search {:.3})",
-        o.solve_time_ms, o.times_ms.linearize, o.times_ms.qp, o.times_ms.line_search
+        o.solve_time_ms,
+        o.times_ms.linearize,
+        o.times_ms.qp,
+        o.times_ms.line_search
     );
     out!("max violation     {}", opt(o.max_violation));
     out!("kkt residual      {}", opt(o.kkt_residual));
@@ -236,7 +258,11 @@ fn text_report(path: &std::path::Path, o: &SolveRecord) -> String {
     for (i, t) in o.tau.iter().enumerate() {
         out!(
             "  tau_{i:<3} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>10.4}",
-            t[0], t[1], t[2], t[3], t[4]
+            t[0],
+            t[1],
+            t[2],
+            t[3],
+            t[4]
         );
     }
     s
@@ -314,7 +340,10 @@ mod tests {
         assert_eq!(cols.len(), all.len(), "every row listed:\n{text}");
         // one column for both sections, one space past the longest name
         let want = 2 + longer.len() + 1;
-        assert!(cols.iter().all(|&c| c == want), "{cols:?} != {want}:\n{text}");
+        assert!(
+            cols.iter().all(|&c| c == want),
+            "{cols:?} != {want}:\n{text}"
+        );
         // short names keep the 28-character column
         let short = ["normal force, stage 3"];
         let text = text_report(std::path::Path::new("x.json"), &record(&short, &[]));

@@ -219,7 +219,15 @@ fn evaluate(ocp: &Ocp, u: Vec<Vec5>) -> Solved {
         lambda_dyn: Vec::new(),
         valid,
     };
-    let out = SolveRecord::new(ocp, "evaluate", "initial_guess", status, &report, &it, checked);
+    let out = SolveRecord::new(
+        ocp,
+        "evaluate",
+        "initial_guess",
+        status,
+        &report,
+        &it,
+        checked,
+    );
     Solved::new(out, it)
 }
 

@@ -253,7 +253,9 @@ pub(crate) fn validate_soft(field: &str, soft: &Softness, what: &str) -> Result<
     if l1 == 0.0 && l2 == 0.0 {
         return Err(invalid(
             field,
-            format!("l1 = l2 = 0 would leave the {what} unenforced: use Hard or a positive penalty"),
+            format!(
+                "l1 = l2 = 0 would leave the {what} unenforced: use Hard or a positive penalty"
+            ),
         ));
     }
     Ok(())
