@@ -45,7 +45,13 @@ fn backends() -> Vec<BackendSettings> {
         BackendSettings::Riccati(sqp),
     ];
     if cfg!(feature = "slsqp") {
-        v.push(BackendSettings::Slsqp(SlsqpSettings::default()));
+        // the evaluation cap ends a solve, not the wall time: the 5 s
+        // default ran out on "l1 on every group" with the tests in parallel
+        // on the loaded 2-core machine (71 iterations in 5.0 s)
+        v.push(BackendSettings::Slsqp(SlsqpSettings {
+            time_limit: 600.0,
+            ..SlsqpSettings::default()
+        }));
     }
     v
 }

@@ -93,11 +93,12 @@ fn contact_constraints(out: &mut [f64], z: &[f64], g: Option<&mut [f64]>, c: &mu
 }
 
 impl SlsqpBackend {
-    /// Set NLopt up for `ocp` (`n` variables) and run it from the iterate's
-    /// torques; returns NLopt's result, the final point, and whether the
-    /// limits are contradictory (then NLopt is not run).
+    /// Set NLopt up for `ocp` (`n` variables, tolerances and caps of `s`)
+    /// and run it from the iterate's torques; returns NLopt's result, the
+    /// final point, and whether the limits are contradictory (then NLopt is
+    /// not run).
     fn run_nlopt<'c, 'o>(
-        &self,
+        s: &SlsqpSettings,
         ocp: &Ocp,
         it: &Iterate,
         cell: &'c RefCell<Eval<'o>>,
@@ -119,17 +120,17 @@ impl SlsqpBackend {
             .collect();
         let ok = opt.set_lower_bounds(&lb).is_ok()
             && opt.set_upper_bounds(&ub).is_ok()
-            && opt.set_maxeval(self.settings.max_eval).is_ok()
-            && opt.set_maxtime(self.settings.time_limit).is_ok()
-            && opt.set_ftol_rel(self.settings.ftol_rel).is_ok()
-            && opt.set_xtol_rel(self.settings.xtol_rel).is_ok();
-        let tols = vec![self.settings.constraint_tol; 10 * np];
+            && opt.set_maxeval(s.max_eval).is_ok()
+            && opt.set_maxtime(s.time_limit).is_ok()
+            && opt.set_ftol_rel(s.ftol_rel).is_ok()
+            && opt.set_xtol_rel(s.xtol_rel).is_ok();
+        let tols = vec![s.constraint_tol; 10 * np];
         let ok = ok
             && opt
                 .add_inequality_mconstraint(10 * np, constraints, cell, &tols)
                 .is_ok();
         let nr = ocp.contact_slots().1;
-        let tols_c = vec![self.settings.constraint_tol; nr * np];
+        let tols_c = vec![s.constraint_tol; nr * np];
         let ok = ok
             && (nr == 0
                 || opt
@@ -309,8 +310,21 @@ impl OptimizerBackend for SlsqpBackend {
             cold_start(ocp, &mut ws, it);
         }
         let hard_phase = self.hard_contact_phase(ocp, it);
+        // the hard phase's evaluations and time count against the caps
+        let budget = match &hard_phase {
+            Some(h) => SlsqpSettings {
+                max_eval: self
+                    .settings
+                    .max_eval
+                    .saturating_sub(u32::try_from(h.iterations).unwrap_or(u32::MAX))
+                    .max(1),
+                time_limit: (self.settings.time_limit - t0.elapsed().as_secs_f64()).max(1e-3),
+                ..self.settings.clone()
+            },
+            None => self.settings.clone(),
+        };
         let cell = RefCell::new(Eval::new(ocp));
-        let (result, x, contradictory) = self.run_nlopt(ocp, it, &cell, n)?;
+        let (result, x, contradictory) = Self::run_nlopt(&budget, ocp, it, &cell, n)?;
         let mut ev = cell.into_inner();
         if let Some(h) = &hard_phase {
             ev.evals += h.function_evals;

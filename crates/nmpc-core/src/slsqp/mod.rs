@@ -38,7 +38,9 @@
 //! from its torques (slacks 0); otherwise the soft problem from the
 //! caller's start. From a cold start SLSQP stops far above the optimum on
 //! an exact contact penalty (`SlsqpBackend::hard_contact_phase`). The
-//! report counts the evaluations and iterations of both phases. Measured
+//! report counts the evaluations and iterations of both phases, and the
+//! hard phase's evaluations and time count against `max_eval` and
+//! `time_limit`. Measured
 //! on the soft instances of tests/contact.rs, whose agreement test now
 //! covers them: costs within 1.7e-12 relative of `sqp`, torques within
 //! 3.3e-6 N m (`ssp toe soft, relaxed` 493 iterations, `after impact all
