@@ -164,10 +164,9 @@ fn the_push_point_as_an_axis_gives_two_different_rows_and_a_repeatable_command()
     let a: Vec<&str> = args.iter().map(String::as_str).collect();
     let w = xtask(&a);
     assert!(w.status.success(), "{}", String::from_utf8_lossy(&w.stderr));
-    let s: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(d.join("walk/summary.json")).unwrap(),
-    )
-    .unwrap();
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("walk/summary.json")).unwrap())
+            .unwrap();
     let r: f64 = rms(2).parse().unwrap();
     assert_eq!(
         s["rms_tracking_error_deg_all"].as_f64().unwrap().to_bits(),

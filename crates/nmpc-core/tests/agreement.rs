@@ -239,9 +239,13 @@ fn slsqp_reaches_the_same_optimum() {
         let ocp = load(name);
         let (rs, its, _) = solve_sqp(&ocp);
         assert_eq!(rs.status, SolveStatus::Converged, "{name}");
-        let mut nl = BackendSettings::Slsqp(SlsqpSettings::default())
-            .build()
-            .unwrap();
+        // the evaluation cap, not the machine's load, ends the solve
+        let mut nl = BackendSettings::Slsqp(SlsqpSettings {
+            time_limit: 600.0,
+            ..SlsqpSettings::default()
+        })
+        .build()
+        .unwrap();
         let mut itn = Iterate::default();
         let rn = nl.solve(&ocp, &mut itn).unwrap();
         let rel = (rs.cost - rn.cost).abs() / rs.cost.abs();

@@ -8,10 +8,15 @@ use biped_model::{relative_angles, Phase};
 use nmpc_core::prediction::{split, PredictionWorkspace};
 use nmpc_core::*;
 
+/// SLSQP with a wall-clock limit no loaded machine reaches: the evaluation
+/// cap, not the machine's speed, ends a solve in these tests.
 fn slsqp() -> Box<dyn OptimizerBackend> {
-    BackendSettings::Slsqp(SlsqpSettings::default())
-        .build()
-        .unwrap()
+    BackendSettings::Slsqp(SlsqpSettings {
+        time_limit: 600.0,
+        ..SlsqpSettings::default()
+    })
+    .build()
+    .unwrap()
 }
 
 #[test]

@@ -179,7 +179,9 @@ pub fn set_json(root: &mut Value, path: &str, value: f64) -> Result<(), String> 
 fn set_literal(root: &mut Value, path: &str, text: &str) -> Result<(), String> {
     let cur = slot(root, path)?;
     if cur.is_number() {
-        return Err(format!("field `{path}` is a number: `{text}` is not a number"));
+        return Err(format!(
+            "field `{path}` is a number: `{text}` is not a number"
+        ));
     }
     *cur = super::literal::to_json(text, cur).map_err(|e| format!("field `{path}`: {e}"))?;
     Ok(())
@@ -303,18 +305,30 @@ mod tests {
         back.observer.enabled = base.observer.enabled;
         back.plant.foot = base.plant.foot;
         assert_eq!(back, base);
-        let e = apply(&base, &[parse_set("plant.pushes[0].point=Knee").unwrap()], "t")
-            .unwrap_err();
+        let e = apply(
+            &base,
+            &[parse_set("plant.pushes[0].point=Knee").unwrap()],
+            "t",
+        )
+        .unwrap_err();
         assert!(
             e.contains("`plant.pushes[0].point` = `Knee`") && e.contains("Knee"),
             "{e}"
         );
-        let e = apply(&base, &[parse_set("plant.pushes[0].point=Hip(").unwrap()], "t")
-            .unwrap_err();
+        let e = apply(
+            &base,
+            &[parse_set("plant.pushes[0].point=Hip(").unwrap()],
+            "t",
+        )
+        .unwrap_err();
         assert!(e.contains("plant.pushes[0].point"), "{e}");
         // a refused value of a literal field: the scenario's own check
-        let e = apply(&base, &[parse_set("plant.foot=Flat(heel: -1.0, toe: 0.1)").unwrap()], "t")
-            .unwrap_err();
+        let e = apply(
+            &base,
+            &[parse_set("plant.foot=Flat(heel: -1.0, toe: 0.1)").unwrap()],
+            "t",
+        )
+        .unwrap_err();
         assert!(e.contains("plant.foot"), "{e}");
     }
 }

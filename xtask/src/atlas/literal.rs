@@ -237,7 +237,10 @@ mod tests {
         // a named struct replacing a struct: the name is dropped
         let c = json!({"tolerance": 0.002, "end_run": true});
         assert_eq!(
-            t("ContactSettings(tolerance: 0.01, end_run: false)", c.clone()),
+            t(
+                "ContactSettings(tolerance: 0.01, end_run: false)",
+                c.clone()
+            ),
             json!({"tolerance": 0.01, "end_run": false})
         );
         assert_eq!(

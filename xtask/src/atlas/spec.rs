@@ -7,8 +7,8 @@
 //! index of its literal in the list.
 
 use super::design;
-use super::table;
 use super::fields::{self, FieldSet, SetValue};
+use super::table;
 use crate::walk_cmd::{load_scenario, parse_horizon, Backend, Horizon};
 use clap::ValueEnum;
 use rayon::prelude::*;
@@ -535,12 +535,18 @@ mod tests {
         let a = &spec.axes[0];
         assert_eq!(a.values, Values::Ron(vec!["Hip".into(), "TrunkTop".into()]));
         assert_eq!(a.grid_values().unwrap(), [0.0, 1.0]);
-        assert_eq!((a.text(0.0), a.text(1.0)), ("Hip".into(), "TrunkTop".into()));
+        assert_eq!(
+            (a.text(0.0), a.text(1.0)),
+            ("Hip".into(), "TrunkTop".into())
+        );
         assert_eq!(a.set(1.0).value, SetValue::Ron("TrunkTop".into()));
         assert_eq!(spec.axes[1].set(1.2).value, SetValue::Number(1.2));
         assert_eq!(spec.axes[1].text(1.2), "1.2");
         let cols = columns(&spec.axes);
-        assert_eq!(cols[0].literals.as_deref(), Some(&["Hip".to_string(), "TrunkTop".to_string()][..]));
+        assert_eq!(
+            cols[0].literals.as_deref(),
+            Some(&["Hip".to_string(), "TrunkTop".to_string()][..])
+        );
         assert_eq!(cols[1].literals, None);
         // a Grid of the two axes: 4 points, the literal index fastest-last
         assert_eq!(

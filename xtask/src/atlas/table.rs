@@ -236,7 +236,10 @@ pub fn read(path: &Path, axes: &[Col]) -> Result<Vec<Row>, String> {
             return Err(format!(
                 "{}: its columns are not those of this atlas (axes {})",
                 path.display(),
-                axes.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ")
+                axes.iter()
+                    .map(|c| c.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ))
         }
     }
@@ -297,13 +300,19 @@ mod tests {
         r.values[0] = 1.0;
         write_all(&p, &axes, &[r.clone()]).unwrap();
         let text = std::fs::read_to_string(&p).unwrap();
-        assert!(text.lines().nth(1).unwrap().starts_with("0,0,TrunkTop,"), "{text}");
+        assert!(
+            text.lines().nth(1).unwrap().starts_with("0,0,TrunkTop,"),
+            "{text}"
+        );
         let back = read(&p, &axes).unwrap();
         assert_eq!(back[0].values, r.values);
         // a literal that is not one of the axis's is not a row of this atlas
         std::fs::write(&p, text.replace("TrunkTop", "Knee")).unwrap();
         assert!(read(&p, &axes).unwrap().is_empty());
-        assert_eq!(cat.parse("Knee").unwrap_err(), "`Knee` is not a value of axis `plant.pushes[0].point`");
+        assert_eq!(
+            cat.parse("Knee").unwrap_err(),
+            "`Knee` is not a value of axis `plant.pushes[0].point`"
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

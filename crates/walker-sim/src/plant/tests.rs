@@ -142,8 +142,12 @@ fn the_friction_level_scales_coulomb_and_viscous_together() {
     let m = model();
     let (th, _) = biped_model::seed_initial_state();
     let d = m.mass_matrix(&th);
-    let sa = a.implicit_stage(&d, None, &v, 0.5e-3, &Vec5::zeros()).unwrap();
-    let sb = b.implicit_stage(&d, None, &v, 0.5e-3, &Vec5::zeros()).unwrap();
+    let sa = a
+        .implicit_stage(&d, None, &v, 0.5e-3, &Vec5::zeros())
+        .unwrap();
+    let sb = b
+        .implicit_stage(&d, None, &v, 0.5e-3, &Vec5::zeros())
+        .unwrap();
     assert_eq!(sa.0, sb.0);
     assert!(with(5.0, 0.6, 0.0).is_none());
 }

@@ -67,18 +67,33 @@ fn chart(
         h - t - b
     );
     let xticks: Vec<(f64, String)> = match ticks {
-        Some(lits) => lits.iter().enumerate().map(|(k, n)| (k as f64, esc(n))).collect(),
+        Some(lits) => lits
+            .iter()
+            .enumerate()
+            .map(|(k, n)| (k as f64, esc(n)))
+            .collect(),
         None => (0..=4)
             .map(|k| x0 + (x1 - x0) * k as f64 / 4.0)
             .map(|x| (x, short(x)))
             .collect(),
     };
     for (xv, label) in xticks {
-        let _ = write!(s, "<text x=\"{}\" y=\"{}\" class=\"xl\">{label}</text>", px(xv), h - b + 14.0);
+        let _ = write!(
+            s,
+            "<text x=\"{}\" y=\"{}\" class=\"xl\">{label}</text>",
+            px(xv),
+            h - b + 14.0
+        );
     }
     for k in 0..=4 {
         let yv = y0 + (y1 - y0) * k as f64 / 4.0;
-        let _ = write!(s, "<text x=\"{}\" y=\"{}\" class=\"yl\">{}</text>", l - 4.0, py(yv) + 4.0, short(yv));
+        let _ = write!(
+            s,
+            "<text x=\"{}\" y=\"{}\" class=\"yl\">{}</text>",
+            l - 4.0,
+            py(yv) + 4.0,
+            short(yv)
+        );
     }
     let _ = write!(s, "<text x=\"{l}\" y=\"{}\" class=\"an\">{}</text><text x=\"8\" y=\"{}\" class=\"an\" transform=\"rotate(-90 8 {})\">{}</text>", h - 8.0, esc(xname), h / 2.0, h / 2.0, esc(yname));
     for (k, (name, colour, p)) in series.iter().enumerate() {
