@@ -7,7 +7,9 @@
 //! stance foot (SSP and DSP), F = M (p̈_com + g ŷ) − λ − ΣF_push:
 //!           lifted   F_y ≤ 0
 //!           slipped  |F_x| > μ F_y
-//!           tipped   centre of pressure p = −τ₁ / F_y outside [−heel, toe] (flat foot only)
+//!           tipped   centre of pressure p = −(τ₁ − T_f,ankle) / F_y outside [−heel, toe]
+//!                    (flat foot only; T_f,ankle = f(θ̇₁) the ankle's joint friction at the
+//!                    step's end rates, zero without friction)
 //! rear foot (DSP; a point contact: the unactuated tip of the swing shank):
 //!           slipped  |λ_x| > μ λ_y   (λ_y ≤ 0 is a lift-off, not a violation)
 //! swing foot (SSP): an unarmed swing tip below −1 mm (scuffing; counted, not a fall)
@@ -112,11 +114,23 @@ pub(crate) struct Findings {
     pub cop: Option<f64>,
 }
 
-/// The centre of pressure of a foot ahead of its ankle, `p = −τ₁ / F_y` [m]
-/// (spec sign convention: a negative ankle torque, which holds a forward
-/// lean, puts it ahead of the ankle); `None` unless `F_y` > 1 N.
+/// The centre of pressure of a foot ahead of its ankle, `p = −τ_a / F_y` [m],
+/// with `τ_a` the torque the ankle transmits to the foot in the actuator's
+/// sign convention (spec sign convention: a negative ankle torque, which
+/// holds a forward lean, puts it ahead of the ankle); `None` unless
+/// `F_y` > 1 N.
 pub fn centre_of_pressure(ankle_torque: f64, normal_force: f64) -> Option<f64> {
     (normal_force > 1.0).then(|| -ankle_torque / normal_force)
+}
+
+/// The plant's stance-foot centre of pressure after a step under the
+/// actuator torque `tau`: `p = −(τ₁ − T_f,ankle) / F_y`, the ankle's
+/// transmitted torque being the actuator's plus the ankle's joint friction
+/// (`−T_f,ankle`, [`Plant::ankle_friction`], at the end-of-step rates, as
+/// `F` = [`crate::PlantOutputs::stance_force`] is); `None` unless `F_y` > 1 N.
+pub fn stance_centre_of_pressure(plant: &Plant, tau: &Vec5) -> Option<f64> {
+    let f = plant.outputs().stance_force;
+    centre_of_pressure(tau[0] - plant.ankle_friction(), f[1])
 }
 
 /// The contact rules of a run.
@@ -181,7 +195,7 @@ fn contact_conditions(
         })
     };
     let f = o.stance_force;
-    let cop = centre_of_pressure(tau[0], f[1]);
+    let cop = stance_centre_of_pressure(plant, tau);
     if f[1] <= 0.0 {
         push(
             Foot::Stance,

@@ -49,7 +49,7 @@ mod sim;
 mod stats;
 
 pub use biped_control::{sample_labels, ReferenceAdapter};
-pub use checks::centre_of_pressure;
+pub use checks::{centre_of_pressure, stance_centre_of_pressure};
 pub use log::{Event, EventKind, LogRow};
 pub use plant::{Plant, PlantError, PlantEvent, PlantOutputs, PlantState};
 pub use scenario::{

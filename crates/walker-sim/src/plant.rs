@@ -240,6 +240,17 @@ impl Plant {
             .sum()
     }
 
+    /// The joint friction torque at the stance ankle, `T_f,ankle = f(θ̇₁)`
+    /// [N m], at the current state's rates with the smoothed sign: the
+    /// friction the last implicit stage of the step applied (the scheme is
+    /// stiffly accurate: that stage's rates are the end-of-step rates) and
+    /// the one in [`PlantOutputs::stance_force`]. It acts between shank and
+    /// foot as an ankle torque `−T_f,ankle` (docs/plant.md, "Feet and
+    /// contact conditions"). Zero without friction.
+    pub fn ankle_friction(&self) -> f64 {
+        self.friction.ankle(&self.state.thetadot)
+    }
+
     /// External generalized force at `t`: friction (−T_f) plus pushes.
     pub fn external_torque(&self, t: f64, theta: &Vec5, thetadot: &Vec5) -> Vec5 {
         self.friction.generalized(thetadot) + self.push_torque(t, theta)

@@ -5,8 +5,9 @@
 
 use biped_model::{generalized_to_actuator, BipedModel, Phase, Vec2, Vec5};
 use walker_sim::{
-    centre_of_pressure, FootModel, FrictionKind, FrictionSettings, Plant, PlantState, Push,
-    PushPoint, RunOptions, RunResult, RunStatus, Scenario, ScenarioError, Simulation,
+    centre_of_pressure, stance_centre_of_pressure, FootModel, FrictionKind, FrictionSettings,
+    Plant, PlantState, Push, PushPoint, RunOptions, RunResult, RunStatus, Scenario, ScenarioError,
+    Simulation,
 };
 
 const PAPER: &str = include_str!("../../../scenarios/paper.ron");
@@ -84,6 +85,96 @@ fn the_centre_of_pressure_of_a_statically_leaning_robot_is_under_its_centre_of_m
         (p - x_com).abs() < 1e-5,
         "centre of pressure {p} m vs centre of mass x {x_com} m"
     );
+}
+
+/// The friction law `c tanh(u/ε) + b u` of the scenario (written out here,
+/// independently of the plant).
+fn friction_law(fr: &FrictionSettings, u: f64) -> f64 {
+    fr.coulomb * (u / fr.smoothing).tanh() + fr.viscous * u
+}
+
+/// The rate `u > 0` at which the friction law gives `torque` (bisection).
+fn creep_rate(fr: &FrictionSettings, torque: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if friction_law(fr, mid) < torque {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+#[test]
+fn the_centre_of_pressure_of_a_creeping_lean_includes_the_ankle_friction() {
+    // The leaning robot with 3 N m less ankle torque than holds it
+    // statically: the ankle's joint friction carries the rest while the
+    // robot creeps forward at the rate where the friction is 3 N m
+    // (only the ankle moves: a rigid rotation about the ankle with the
+    // friction on joint rates, the shank alone with it on absolute rates).
+    // Quasi-static, so the centre of pressure is under the centre of mass
+    // (docs/plant.md); the actuator's torque alone misses it by
+    // T_f,ankle / F_y ≈ 1 cm, and the opposite sign of the friction by 2 cm.
+    let m = BipedModel::new(paper(1).model).unwrap();
+    let th = leaning();
+    let deficit = 3.0;
+    let mut tau = generalized_to_actuator(&m.gravity_vector(&th));
+    tau[0] += deficit; // τ1 < 0 holds the forward lean; this holds less
+    for (kind, dir) in [
+        (FrictionKind::Relative, [1.0, 1.0, 1.0, -1.0, -1.0]),
+        (FrictionKind::Absolute, [1.0, 0.0, 0.0, 0.0, 0.0]),
+    ] {
+        let mut fr = paper(1).plant.friction;
+        fr.kind = kind;
+        let w = creep_rate(&fr, deficit);
+        let mut sim = paper(1).simulation;
+        sim.touchdown_arm_height = 1e3;
+        let state = PlantState {
+            t: 0.0,
+            theta: th,
+            thetadot: Vec5::from(dir) * w,
+            phase: Phase::Ssp,
+            step: 0,
+            stance_foot: Vec2::zeros(),
+            rear_foot: Vec2::zeros(),
+        };
+        let mut plant = Plant::new(m.clone(), state, fr, Vec::new(), &sim);
+        let (mut worst, mut worst_actuator): (f64, f64) = (0.0, 0.0);
+        for _ in 0..20 {
+            plant.step(&tau, 1e-3, f64::INFINITY).unwrap();
+            let s = plant.state();
+            let f = plant.outputs().stance_force;
+            let p = stance_centre_of_pressure(&plant, &tau).expect("loaded foot");
+            let actuator = centre_of_pressure(tau[0], f[1]).unwrap();
+            // the friction term: exactly T_f,ankle / F_y, T_f,ankle = f(θ̇1)
+            let t_f = friction_law(&fr, s.thetadot[0]);
+            assert!(
+                (plant.ankle_friction() - t_f).abs() < 1e-12,
+                "{kind:?}: ankle friction {} vs {t_f} N m",
+                plant.ankle_friction()
+            );
+            assert!(
+                (p - actuator - t_f / f[1]).abs() < 1e-12,
+                "{kind:?}: p = {p}, actuator only {actuator}, T_f/F_y = {}",
+                t_f / f[1]
+            );
+            assert!(
+                s.thetadot[0] > 0.0 && t_f > 0.9 * deficit,
+                "{kind:?}: T_f = {t_f}"
+            );
+            let x_com = m.com(&s.theta)[0];
+            worst = worst.max((p - x_com).abs());
+            worst_actuator = worst_actuator.max((actuator - x_com).abs());
+        }
+        // measured over 20 ms: |p − x_com| ≤ 7.0e-5 m (Relative; the creep
+        // accelerates as the lean grows) and 1.2e-5 m (Absolute); the
+        // actuator's torque alone 1.03e-2 m
+        println!("{kind:?}: |p − x_com| ≤ {worst:.3e} m, actuator only {worst_actuator:.3e} m");
+        assert!(worst < 1e-4, "{kind:?}: p misses x_com by {worst} m");
+        assert!(worst_actuator > 8e-3, "{kind:?}: {worst_actuator} m");
+    }
 }
 
 #[test]

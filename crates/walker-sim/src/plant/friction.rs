@@ -88,6 +88,18 @@ impl Friction {
         -self.back(&self.rates(thetadot).map(|u| self.force(u)))
     }
 
+    /// The friction torque `f(u₀)` on the ankle's rate `u₀ = (S θ̇)₀ = θ̇₁`
+    /// (`q̇₀ = θ̇₁` on relative rates; the first absolute rate, the shank's
+    /// relative to the pinned foot, on absolute ones) [N m]; its
+    /// generalized force is `−f(u₀)` on `θ₁`, as an ankle torque `−f(u₀)`
+    /// would be (`Rᵀ e₀ = e₀`). Zero without friction.
+    pub(crate) fn ankle(&self, thetadot: &Vec5) -> f64 {
+        if self.is_none() {
+            return 0.0;
+        }
+        self.force(self.rates(thetadot)[0])
+    }
+
     /// `Φ(v)`.
     fn objective(&self, d: &Mat5, v_star: &Vec5, k: f64, v: &Vec5) -> f64 {
         let dv = v - v_star;
