@@ -251,10 +251,10 @@ fn a_slippery_floor_makes_a_supporting_foot_slip() {
 
 #[test]
 fn a_flat_foot_with_a_three_centimetre_toe_tips_over_the_toe() {
-    // the paper gait needs its centre of pressure 0.15 m behind the ankle
+    // the paper gait needs its centre of pressure 0.14 m behind the ankle
     // right after the first lift-off (a 5 cm heel tips there, at 0.021 s):
     // with a long heel the 3 cm toe is what fails; measured: "stance foot
-    // tipped over the toe at t = 0.4510 s: centre of pressure 0.0311 m ahead
+    // tipped over the toe at t = 0.4210 s: centre of pressure 0.0340 m ahead
     // of the ankle, toe at 0.0300 m"
     let mut sc = paper(1);
     sc.plant.foot = FootModel::Flat {
