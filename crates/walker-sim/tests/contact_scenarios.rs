@@ -116,17 +116,26 @@ fn walk(name: &str) -> RunResult {
         .run(|_, _| {})
 }
 
-/// Issue #16 item 4: the rows turn `fell` into `completed` (observer on).
+/// Issue #16 item 4 (observer on), with the plant's centre of pressure
+/// including the ankle's joint friction (docs/plant.md): without the rows
+/// the foot tips over the heel at the first lift-off for 2 ms, within the
+/// tolerance (measured: p = −0.0737 m, heel at 0.07 m; with the actuator's
+/// torque alone in p it was `fell` there); with them no violation at all.
 #[test]
-fn the_long_sole_pair_tips_without_the_rows_and_walks_with_them() {
+fn the_long_sole_pair_tips_briefly_without_the_rows_and_not_with_them() {
     let off = walk("long-sole.ron").summary;
-    assert_eq!(off.status, RunStatus::Fell, "{:?}", off.cause);
+    assert_eq!(
+        off.status,
+        RunStatus::CompletedWithViolations,
+        "{:?}",
+        off.cause
+    );
     let cause = off.cause.unwrap();
     assert!(
         cause.contains("stance foot tipped over the heel"),
         "{cause}"
     );
-    assert_eq!(off.steps_completed, 0);
+    assert!(off.contact_violations >= 1);
     let on = walk("long-sole-contact.ron").summary;
     assert_eq!(on.status, RunStatus::Completed, "{:?}", on.cause);
     assert_eq!((on.steps_completed, on.contact_violations), (10, 0));
