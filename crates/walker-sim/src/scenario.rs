@@ -1,8 +1,11 @@
 //! Scenario files (RON): everything a run uses, explicit, validated before
 //! anything runs. Unknown keys are rejected (`deny_unknown_fields`).
 
+mod file;
 mod ron_path;
 mod validate;
+
+pub use file::InitialStateSpec;
 
 use crate::sensors::SensorSettings;
 use biped_model::ModelParams;
@@ -259,9 +262,10 @@ pub struct SimSettings {
     pub fall: FallSettings,
 }
 
-/// A complete scenario.
+/// A complete scenario. It is read and written through its file form
+/// (`scenario/file.rs`), whose `initial_state` may be `Periodic`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "file::ScenarioFile", into = "file::ScenarioFile")]
 pub struct Scenario {
     /// Short name.
     pub name: String,
@@ -274,7 +278,9 @@ pub struct Scenario {
     pub model: ModelParams,
     /// The simulated robot.
     pub plant: PlantSettings,
-    /// Initial state.
+    /// Initial state: as the file gives it, or for `initial_state:
+    /// Periodic` the gait's periodic start of double support
+    /// (`InitialState::periodic(model, gait)`), computed on load.
     pub initial_state: InitialState,
     /// Reference gait.
     pub gait: GaitParams,
@@ -288,13 +294,10 @@ pub struct Scenario {
     /// `sensors: (…)`, every part off unless set. Absent: the law sees the
     /// exact state and its torque is applied at once (the seed's loop), and
     /// the run logs no measured columns.
-    #[serde(
-        default,
-        skip_serializing_if = "Option::is_none",
-        deserialize_with = "crate::sensors::de_section",
-        serialize_with = "crate::sensors::ser_section"
-    )]
     pub sensors: Option<SensorSettings>,
+    /// Whether the file said `initial_state: Periodic` (written back so while
+    /// `initial_state` is still that start: [`Scenario::initial_state_spec`]).
+    periodic_start: bool,
 }
 
 impl Scenario {
@@ -304,18 +307,48 @@ impl Scenario {
     /// # Errors
     /// [`ScenarioError`] naming the file, the field and the reason.
     pub fn from_ron(text: &str, origin: &str) -> Result<Self, ScenarioError> {
-        let sc: Scenario = ron::from_str(text).map_err(|e| ScenarioError::Parse {
+        let raw: file::ScenarioFile = ron::from_str(text).map_err(|e| ScenarioError::Parse {
             origin: origin.to_string(),
             message: ron_path::parse_message(text, &e),
         })?;
+        let sc = raw
+            .resolve()
+            .map_err(|(field, reason)| validate::invalid(origin, field, reason))?;
         sc.validate(origin)?;
         Ok(sc)
     }
 
-    /// Serialize to pretty RON (the resolved scenario, as run).
+    /// Serialize to pretty RON (the scenario as run; reading it back gives
+    /// this scenario bit for bit). A periodic start is written `Periodic`,
+    /// with the state it resolves to in a comment above it.
     pub fn to_ron(&self) -> String {
-        ron::ser::to_string_pretty(self, ron::ser::PrettyConfig::default().struct_names(true))
-            .unwrap_or_else(|e| format!("// serialization failed: {e}"))
+        let text =
+            ron::ser::to_string_pretty(self, ron::ser::PrettyConfig::default().struct_names(true))
+                .unwrap_or_else(|e| format!("// serialization failed: {e}"));
+        if self.initial_state_spec() != InitialStateSpec::Periodic {
+            return text;
+        }
+        let s = &self.initial_state;
+        let line = "    initial_state: Periodic,";
+        let note = format!(
+            "    // Periodic: resolved on load to theta_deg: {:?}, thetadot: {:?}\n{line}",
+            s.theta_deg, s.thetadot
+        );
+        text.replacen(line, &note, 1)
+    }
+
+    /// `initial_state` as it is written back: `Periodic` when the file said
+    /// so and `initial_state` still equals the periodic start of `model` and
+    /// `gait` (it does unless a field was changed in code after loading),
+    /// else the explicit state.
+    pub fn initial_state_spec(&self) -> InitialStateSpec {
+        let periodic = self.periodic_start
+            && file::periodic_start(&self.model, &self.gait).ok() == Some(self.initial_state);
+        if periodic {
+            InitialStateSpec::Periodic
+        } else {
+            InitialStateSpec::Explicit(self.initial_state)
+        }
     }
 
     /// The sensor and observer period [s] (`simulation.sensor_period`, or `dt`).
