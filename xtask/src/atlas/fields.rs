@@ -206,7 +206,12 @@ pub fn apply(base: &Scenario, sets: &[FieldSet], origin: &str) -> Result<Scenari
             .filter(|s| matches!(s.value, SetValue::Ron(_)))
             .map(|s| format!("`{}` = `{}`", s.path, s.value))
             .collect();
-        format!("{origin}: {}: {e}", lits.join(", "))
+        if lits.is_empty() {
+            // a field resolved on load (`initial_state: Periodic` after a gait change)
+            format!("{origin}: {e}")
+        } else {
+            format!("{origin}: {}: {e}", lits.join(", "))
+        }
     })?;
     sc.validate(origin).map_err(|e| e.to_string())?;
     Ok(sc)
@@ -316,5 +321,49 @@ mod tests {
         let e = apply(&base, &[parse_set("plant.foot=Flat(heel: -1.0, toe: 0.1)").unwrap()], "t")
             .unwrap_err();
         assert!(e.contains("plant.foot"), "{e}");
+    }
+
+    #[test]
+    fn a_periodic_start_is_set_by_its_literal_and_follows_the_gait() {
+        let base = paper();
+        let periodic = |sc: &Scenario| {
+            let m = biped_model::BipedModel::new(sc.model).unwrap();
+            traj_gen::InitialState::periodic(&m, &sc.gait).unwrap()
+        };
+        let sc = apply(&base, &[parse_set("initial_state=Periodic").unwrap()], "t").unwrap();
+        assert_eq!(sc.initial_state, periodic(&sc));
+        assert_ne!(sc.initial_state, base.initial_state);
+        // a later override of the gait (an atlas axis on the Periodic base)
+        // re-resolves the start
+        let faster = apply(&sc, &[FieldSet::number("gait.step_period", 0.8)], "t").unwrap();
+        assert_eq!(faster.gait.step_period, 0.8);
+        assert_eq!(faster.initial_state, periodic(&faster));
+        assert_ne!(faster.initial_state, sc.initial_state);
+        // the same in one go, in either order
+        let both = [
+            FieldSet::number("gait.step_period", 0.8),
+            parse_set("initial_state=Periodic").unwrap(),
+        ];
+        assert_eq!(apply(&base, &both, "t").unwrap(), faster);
+        // and back to an explicit state
+        let back = apply(
+            &sc,
+            &[parse_set(
+                "initial_state=(theta_deg: (1.18, -31.29, 0.0, -10.19, -28.14), \
+                 thetadot: (1.03, -0.16, 0.0, -1.09, 0.1))",
+            )
+            .unwrap()],
+            "t",
+        )
+        .unwrap();
+        assert_eq!(back.initial_state, base.initial_state);
+        // a gait without a periodic start: the error names initial_state
+        let e = apply(&sc, &[FieldSet::number("gait.step_length", 1.5)], "t").unwrap_err();
+        assert!(
+            e.starts_with("t: `initial_state`: `Periodic`") && e.contains("step_length"),
+            "{e}"
+        );
+        let e = apply(&base, &[parse_set("initial_state=Periodik").unwrap()], "t").unwrap_err();
+        assert!(e.contains("`initial_state` = `Periodik`") && e.contains("`Periodic` or"), "{e}");
     }
 }

@@ -68,7 +68,32 @@ fn limit() -> f64 {
 #[serde(deny_unknown_fields)]
 pub struct Fixed {
     pub path: String,
-    pub value: f64,
+    pub value: FixedValue,
+}
+
+/// The value of a fixed override: a number (`value: 6`), or a RON literal
+/// in a string for a field that is not a number (`value: "Periodic"`,
+/// `value: "TrunkTop"`), set as `walk --set` sets it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum FixedValue {
+    /// A number.
+    Number(f64),
+    /// A RON literal.
+    Ron(String),
+}
+
+impl Fixed {
+    /// The override this fixes.
+    pub fn set(&self) -> FieldSet {
+        match &self.value {
+            FixedValue::Number(v) => FieldSet::number(&self.path, *v),
+            FixedValue::Ron(t) => FieldSet {
+                path: self.path.clone(),
+                value: SetValue::Ron(t.clone()),
+            },
+        }
+    }
 }
 
 /// One axis: a scenario field and its values.
@@ -387,7 +412,7 @@ impl Resolved {
             .spec
             .fixed
             .iter()
-            .map(|f| FieldSet::number(&f.path, f.value))
+            .map(Fixed::set)
             .collect();
         sets.push(FieldSet::number("controller.horizon.np", h.np as f64));
         sets.push(FieldSet::number("controller.horizon.nc", h.nc as f64));
@@ -548,5 +573,21 @@ mod tests {
             [[0.0, 1.0], [0.0, 1.2], [1.0, 1.0], [1.0, 1.2]]
         );
         assert!(a.sample(0.5).unwrap_err().contains("categorical"));
+    }
+
+    #[test]
+    fn a_fixed_value_is_a_number_or_a_ron_literal() {
+        let text = r#"Atlas(name: "t", scenario: "s.ron", fixed: [
+            (path: "gait.steps", value: 6),
+            (path: "initial_state", value: "Periodic"),
+        ], axes: [(path: "gait.step_period", values: List([1.0]))])"#;
+        let spec: Spec = ron::from_str(text).unwrap();
+        assert_eq!(spec.fixed[0].set(), FieldSet::number("gait.steps", 6.0));
+        assert_eq!(spec.fixed[1].set().value, SetValue::Ron("Periodic".into()));
+        // a number is written as before (the digest of an old spec stays)
+        assert_eq!(
+            serde_json::to_value(&spec.fixed[0]).unwrap(),
+            serde_json::json!({"path": "gait.steps", "value": 6.0})
+        );
     }
 }
