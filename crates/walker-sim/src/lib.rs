@@ -53,8 +53,8 @@ pub use checks::centre_of_pressure;
 pub use log::{Event, EventKind, LogRow};
 pub use plant::{Plant, PlantError, PlantEvent, PlantOutputs, PlantState};
 pub use scenario::{
-    ContactSettings, FallSettings, FootModel, FrictionKind, FrictionSettings, InitialStateSpec, Mismatch,
-    ObserverConfig, PlantSettings, Push, PushPoint, Scenario, ScenarioError, SimSettings,
+    ContactSettings, FallSettings, FootModel, FrictionKind, FrictionSettings, InitialStateSpec,
+    Mismatch, ObserverConfig, PlantSettings, Push, PushPoint, Scenario, ScenarioError, SimSettings,
 };
 pub use sensors::{RateSensing, SensingSummary, SensorSettings};
 pub use sim::{

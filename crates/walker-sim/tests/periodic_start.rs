@@ -36,7 +36,10 @@ fn both_spellings_parse_and_periodic_is_the_gaits_periodic_start() {
     ];
     for text in explicit {
         let sc = Scenario::from_ron(&paper_with(text, None), "t.ron").unwrap();
-        assert_eq!(sc.initial_state.theta_deg, [1.18, -31.29, 0.0, -10.19, -28.14]);
+        assert_eq!(
+            sc.initial_state.theta_deg,
+            [1.18, -31.29, 0.0, -10.19, -28.14]
+        );
         assert_eq!(sc.initial_state.thetadot, [0.5, 0.0, 0.0, -0.5, 0.0]);
         assert_eq!(
             sc.initial_state_spec(),
@@ -63,7 +66,10 @@ fn both_spellings_parse_and_periodic_is_the_gaits_periodic_start() {
 #[test]
 fn an_old_file_loads_as_before_and_is_written_back_explicit() {
     let sc = Scenario::from_ron(PAPER, "paper.ron").unwrap();
-    assert_eq!(sc.initial_state.theta_deg, [1.18, -31.29, 0.0, -10.19, -28.14]);
+    assert_eq!(
+        sc.initial_state.theta_deg,
+        [1.18, -31.29, 0.0, -10.19, -28.14]
+    );
     assert_eq!(sc.initial_state.thetadot, [1.03, -0.16, 0.0, -1.09, 0.1]);
     let text = sc.to_ron();
     assert!(text.contains("initial_state: InitialState("), "{text}");
@@ -76,7 +82,10 @@ fn a_periodic_scenario_is_written_periodic_and_reads_back_bit_for_bit() {
     let sc = Scenario::from_ron(&paper_with("Periodic", None), "t.ron").unwrap();
     let text = sc.to_ron();
     assert!(text.contains("    initial_state: Periodic,"), "{text}");
-    assert!(text.contains("// Periodic: resolved on load to theta_deg: ["), "{text}");
+    assert!(
+        text.contains("// Periodic: resolved on load to theta_deg: ["),
+        "{text}"
+    );
     assert_eq!(Scenario::from_ron(&text, "back.ron").unwrap(), sc);
     // the JSON form (run.json, `walk --set`) too
     let v = serde_json::to_value(&sc).unwrap();
@@ -117,7 +126,9 @@ fn a_gait_without_a_periodic_start_is_an_initial_state_error() {
     let ok = Scenario::from_ron(&paper_with("Periodic", None), "t.ron").unwrap();
     let mut v = serde_json::to_value(&ok).unwrap();
     v["gait"]["step_length"] = serde_json::json!(1.5);
-    let e = serde_json::from_value::<Scenario>(v).unwrap_err().to_string();
+    let e = serde_json::from_value::<Scenario>(v)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("`initial_state`: `Periodic`"), "{e}");
     // the same gait with an explicit start is the gait's error
     let text = paper_with(
@@ -125,7 +136,10 @@ fn a_gait_without_a_periodic_start_is_an_initial_state_error() {
         Some(("step_length: 0.36", "step_length: 1.5")),
     );
     let e = Scenario::from_ron(&text, "bad.ron").unwrap_err();
-    assert!(matches!(e, ScenarioError::Invalid { ref field, .. } if field == "gait"), "{e}");
+    assert!(
+        matches!(e, ScenarioError::Invalid { ref field, .. } if field == "gait"),
+        "{e}"
+    );
 }
 
 #[test]

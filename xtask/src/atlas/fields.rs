@@ -364,6 +364,9 @@ mod tests {
             "{e}"
         );
         let e = apply(&base, &[parse_set("initial_state=Periodik").unwrap()], "t").unwrap_err();
-        assert!(e.contains("`initial_state` = `Periodik`") && e.contains("`Periodic` or"), "{e}");
+        assert!(
+            e.contains("`initial_state` = `Periodik`") && e.contains("`Periodic` or"),
+            "{e}"
+        );
     }
 }

@@ -408,12 +408,7 @@ impl Resolved {
 
     /// The overrides of a run: fixed, axes (step fractions resolved), horizon.
     pub fn sets(&self, point: usize, h: Horizon) -> Result<Vec<FieldSet>, String> {
-        let mut sets: Vec<FieldSet> = self
-            .spec
-            .fixed
-            .iter()
-            .map(Fixed::set)
-            .collect();
+        let mut sets: Vec<FieldSet> = self.spec.fixed.iter().map(Fixed::set).collect();
         sets.push(FieldSet::number("controller.horizon.np", h.np as f64));
         sets.push(FieldSet::number("controller.horizon.nc", h.nc as f64));
         let vals = &self.points[point];
@@ -573,6 +568,33 @@ mod tests {
             [[0.0, 1.0], [0.0, 1.2], [1.0, 1.0], [1.0, 1.2]]
         );
         assert!(a.sample(0.5).unwrap_err().contains("categorical"));
+    }
+
+    #[test]
+    fn every_point_of_the_speed_atlas_starts_from_its_own_periodic_start() {
+        let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+        let text = std::fs::read_to_string(format!("{root}/atlas/speed.ron")).unwrap();
+        let mut spec: Spec = ron::from_str(&text).unwrap();
+        spec.scenario = format!("{root}/{}", spec.scenario);
+        let res = Resolved::new(spec, false).unwrap_or_else(|e| panic!("{}", e.msg));
+        let h = res.horizons[0];
+        let mut starts = Vec::new();
+        for p in 0..res.points.len() {
+            let sc = res.scenario(p, h).unwrap();
+            let model = biped_model::BipedModel::new(sc.model).unwrap();
+            let own = traj_gen::InitialState::periodic(&model, &sc.gait).unwrap();
+            assert_eq!(sc.initial_state, own, "point {p}");
+            assert_eq!(
+                (sc.gait.step_length, sc.gait.step_period),
+                (res.points[p][0], res.points[p][1])
+            );
+            starts.push(sc.initial_state);
+        }
+        // each gait its own start, none the base's
+        for (i, a) in starts.iter().enumerate() {
+            assert!(starts[..i].iter().all(|b| b != a), "point {i}");
+            assert_ne!(*a, res.base.initial_state);
+        }
     }
 
     #[test]

@@ -66,8 +66,13 @@ fn spec_from_value(v: ron::Value) -> Result<InitialStateSpec, String> {
     let v = match v {
         ron::Value::String(s) if s == "Periodic" => return Ok(InitialStateSpec::Periodic),
         ron::Value::String(s) => return Err(format!("expected {EXPECTED}, got `{s}`")),
-        ron::Value::Map(m) if m.len() == 1 && m.keys().all(|k| k == &ron::Value::from("InitialState")) => {
-            m.into_iter().map(|(_, v)| v).next().unwrap_or(ron::Value::Unit)
+        ron::Value::Map(m)
+            if m.len() == 1 && m.keys().all(|k| k == &ron::Value::from("InitialState")) =>
+        {
+            m.into_iter()
+                .map(|(_, v)| v)
+                .next()
+                .unwrap_or(ron::Value::Unit)
         }
         v => v,
     };
@@ -156,7 +161,8 @@ impl TryFrom<ScenarioFile> for Scenario {
     type Error = String;
 
     fn try_from(f: ScenarioFile) -> Result<Self, String> {
-        f.resolve().map_err(|(field, reason)| format!("`{field}`: {reason}"))
+        f.resolve()
+            .map_err(|(field, reason)| format!("`{field}`: {reason}"))
     }
 }
 
