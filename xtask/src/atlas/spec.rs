@@ -68,7 +68,32 @@ fn limit() -> f64 {
 #[serde(deny_unknown_fields)]
 pub struct Fixed {
     pub path: String,
-    pub value: f64,
+    pub value: FixedValue,
+}
+
+/// The value of a fixed override: a number (`value: 6`), or a RON literal
+/// in a string for a field that is not a number (`value: "Periodic"`,
+/// `value: "TrunkTop"`), set as `walk --set` sets it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum FixedValue {
+    /// A number.
+    Number(f64),
+    /// A RON literal.
+    Ron(String),
+}
+
+impl Fixed {
+    /// The override this fixes.
+    pub fn set(&self) -> FieldSet {
+        match &self.value {
+            FixedValue::Number(v) => FieldSet::number(&self.path, *v),
+            FixedValue::Ron(t) => FieldSet {
+                path: self.path.clone(),
+                value: SetValue::Ron(t.clone()),
+            },
+        }
+    }
 }
 
 /// One axis: a scenario field and its values.
@@ -383,12 +408,7 @@ impl Resolved {
 
     /// The overrides of a run: fixed, axes (step fractions resolved), horizon.
     pub fn sets(&self, point: usize, h: Horizon) -> Result<Vec<FieldSet>, String> {
-        let mut sets: Vec<FieldSet> = self
-            .spec
-            .fixed
-            .iter()
-            .map(|f| FieldSet::number(&f.path, f.value))
-            .collect();
+        let mut sets: Vec<FieldSet> = self.spec.fixed.iter().map(Fixed::set).collect();
         sets.push(FieldSet::number("controller.horizon.np", h.np as f64));
         sets.push(FieldSet::number("controller.horizon.nc", h.nc as f64));
         let vals = &self.points[point];
@@ -554,5 +574,48 @@ mod tests {
             [[0.0, 1.0], [0.0, 1.2], [1.0, 1.0], [1.0, 1.2]]
         );
         assert!(a.sample(0.5).unwrap_err().contains("categorical"));
+    }
+
+    #[test]
+    fn every_point_of_the_speed_atlas_starts_from_its_own_periodic_start() {
+        let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+        let text = std::fs::read_to_string(format!("{root}/atlas/speed.ron")).unwrap();
+        let mut spec: Spec = ron::from_str(&text).unwrap();
+        spec.scenario = format!("{root}/{}", spec.scenario);
+        let res = Resolved::new(spec, false).unwrap_or_else(|e| panic!("{}", e.msg));
+        let h = res.horizons[0];
+        let mut starts = Vec::new();
+        for p in 0..res.points.len() {
+            let sc = res.scenario(p, h).unwrap();
+            let model = biped_model::BipedModel::new(sc.model).unwrap();
+            let own = traj_gen::InitialState::periodic(&model, &sc.gait).unwrap();
+            assert_eq!(sc.initial_state, own, "point {p}");
+            assert_eq!(
+                (sc.gait.step_length, sc.gait.step_period),
+                (res.points[p][0], res.points[p][1])
+            );
+            starts.push(sc.initial_state);
+        }
+        // each gait its own start, none the base's
+        for (i, a) in starts.iter().enumerate() {
+            assert!(starts[..i].iter().all(|b| b != a), "point {i}");
+            assert_ne!(*a, res.base.initial_state);
+        }
+    }
+
+    #[test]
+    fn a_fixed_value_is_a_number_or_a_ron_literal() {
+        let text = r#"Atlas(name: "t", scenario: "s.ron", fixed: [
+            (path: "gait.steps", value: 6),
+            (path: "initial_state", value: "Periodic"),
+        ], axes: [(path: "gait.step_period", values: List([1.0]))])"#;
+        let spec: Spec = ron::from_str(text).unwrap();
+        assert_eq!(spec.fixed[0].set(), FieldSet::number("gait.steps", 6.0));
+        assert_eq!(spec.fixed[1].set().value, SetValue::Ron("Periodic".into()));
+        // a number is written as before (the digest of an old spec stays)
+        assert_eq!(
+            serde_json::to_value(&spec.fixed[0]).unwrap(),
+            serde_json::json!({"path": "gait.steps", "value": 6.0})
+        );
     }
 }
