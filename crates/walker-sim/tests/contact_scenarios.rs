@@ -3,8 +3,10 @@
 //! flat-foot pair only in the joint friction), its fields are checked at
 //! load with the field named, and a centre-of-pressure group on a point foot
 //! is refused. The long-sole pair in closed loop: without the rows the foot
-//! tips over the heel at the first lift-off, with them it walks its 10 steps
-//! (docs/contact-constraints.md, "Closed loop"; ~2 s in the test profile).
+//! tips over the heel at the first lift-off, with them it walks its 10 steps;
+//! the long-sole-push pair: without the rows a 60 N hip push tips the foot
+//! over the toe and the run falls, with them it walks its 10 steps
+//! (docs/contact-constraints.md, "Closed loop"; ~2 s each in the test profile).
 
 use std::path::PathBuf;
 use walker_sim::{FootModel, RunOptions, RunResult, RunStatus, Scenario, Simulation};
@@ -28,6 +30,7 @@ fn each_pair_differs_only_in_controller_contact() {
         "flat-foot-push",
         "flat-foot-frictionless",
         "long-sole",
+        "long-sole-push",
         "short-steps",
     ] {
         let off = load(&format!("{base}.ron"));
@@ -87,7 +90,7 @@ fn bad_contact_groups_are_refused_naming_the_field() {
 /// its periodic start, and keep the controller's sole inside the plant's.
 #[test]
 fn the_gait_pairs_keep_the_rows_inside_the_sole() {
-    for base in ["long-sole", "short-steps"] {
+    for base in ["long-sole", "long-sole-push", "short-steps"] {
         let on = load(&format!("{base}-contact.ron"));
         let FootModel::Flat { heel, toe } = on.plant.foot else {
             panic!("{base}: flat foot")
@@ -137,6 +140,24 @@ fn the_long_sole_pair_tips_briefly_without_the_rows_and_not_with_them() {
     );
     assert!(off.contact_violations >= 1);
     let on = walk("long-sole-contact.ron").summary;
+    assert_eq!(on.status, RunStatus::Completed, "{:?}", on.cause);
+    assert_eq!((on.steps_completed, on.contact_violations), (10, 0));
+}
+
+/// Issue #16 item 4, `fell` turned into `completed` (observer on): a 60 N
+/// forward hip push for 0.2 s at 40 % of step 3. Without the rows the NMPC
+/// answers with an ankle torque that puts the centre of pressure past the
+/// 0.19 m toe and the foot tips over it (measured: t = 3.580 s, the same at
+/// a plant step of 0.5 ms); with them the run walks its 10 steps with no
+/// contact violation.
+#[test]
+fn the_rows_turn_the_push_that_tips_the_foot_into_a_completed_walk() {
+    let off = walk("long-sole-push.ron").summary;
+    assert_eq!(off.status, RunStatus::Fell, "{:?}", off.cause);
+    let cause = off.cause.unwrap();
+    assert!(cause.contains("stance foot tipped over the toe"), "{cause}");
+    assert!(off.steps_completed < 10);
+    let on = walk("long-sole-push-contact.ron").summary;
     assert_eq!(on.status, RunStatus::Completed, "{:?}", on.cause);
     assert_eq!((on.steps_completed, on.contact_violations), (10, 0));
 }
