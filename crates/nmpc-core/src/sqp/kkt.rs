@@ -65,8 +65,9 @@ pub(crate) fn kkt_measures(
     let sd = (100.0f64).max(y1 / m) / 100.0;
     // per node: soft groups' stationarity in ξ, l1 + 2 l2 ξ − y_up − y_lo −
     // y_ξ = 0 with y_ξ ≥ 0, y_ξ ξ = 0, at the best slack ξ = excess(q). The
-    // multiplier y_ξ of `ξ ≥ 0` is eliminated (its best value is max(0, rest)
-    // when ξ = 0 and 0 when ξ > 0): an interior point leaves `ξ ≥ 0` rows
+    // multiplier y_ξ of `ξ ≥ 0` is eliminated at its best value max(0, rest),
+    // its complementarity y_ξ ξ counted ([`eliminated_slack_multiplier`]):
+    // an interior point leaves `ξ ≥ 0` rows
     // that are weakly active (l1 = 0, ξ = 0) with y_ξ ≈ ξ ≈ √μ, which must
     // not read as a dual residual. Then complementarity y_i · slack_i of the
     // q rows (relaxed by ξ for soft groups) and of the torque rows.
@@ -77,12 +78,9 @@ pub(crate) fn kkt_measures(
         for (k, l1, l2) in ocp.soft_groups() {
             xi[k] = ocp.q_excess(k, q[k]);
             let rest = l1 + 2.0 * l2 * xi[k] - y[q_u + 5 * j + k] - y[q_l + 5 * j + k];
-            let r = if xi[k] > 0.0 {
-                rest.abs()
-            } else {
-                (-rest).max(0.0)
-            };
+            let (r, c) = eliminated_slack_multiplier(rest, xi[k]);
             res = res.max(r);
+            compl = compl.max(c);
         }
         for k in 0..5 {
             compl = compl.max((y[q_u + 5 * j + k] * (ocp.q_max[k] + xi[k] - q[k]).max(0.0)).abs());
@@ -96,6 +94,17 @@ pub(crate) fn kkt_measures(
         contact_measures(ocp, &l, lin, y, &mut res, &mut compl);
     }
     (res / sd, compl / sd)
+}
+
+/// A soft slack's ξ-stationarity `rest − y_ξ = 0` (`rest = l1 + 2 l2 ξ −
+/// Σ y_rows`) with the multiplier of `ξ ≥ 0` eliminated at its best value
+/// `y_ξ = max(0, rest)`: returns (stationarity residual `max(0, −rest)`,
+/// complementarity `y_ξ ξ`). A slack at a tiny excess (an active row met to
+/// 1e-11 at a degenerate optimum, row multiplier below l1) is then a
+/// complementarity of `l1·1e-11`, not a stationarity residual of `l1`, which
+/// no SQP step can remove (it left such ticks at `max_iterations`).
+fn eliminated_slack_multiplier(rest: f64, xi: f64) -> (f64, f64) {
+    ((-rest).max(0.0), rest.max(0.0) * xi)
 }
 
 /// Stationarity residual (unscaled) in the free torques.
@@ -183,11 +192,9 @@ fn contact_measures(
                 .map(|r| y[base + r])
                 .sum();
             let rest = l1 + 2.0 * l2 * xi[g] - ysum;
-            *res = res.max(if xi[g] > 0.0 {
-                rest.abs()
-            } else {
-                (-rest).max(0.0)
-            });
+            let (r, c) = eliminated_slack_multiplier(rest, xi[g]);
+            *res = res.max(r);
+            *compl = compl.max(c);
         }
         for (r, &s) in slots.iter().enumerate().take(l.nr) {
             let g = SLOT_INFO[s].0;
