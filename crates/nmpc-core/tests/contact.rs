@@ -541,3 +541,30 @@ fn inactive_contact_rows_keep_the_equality_shortcut_and_the_solution() {
         }
     }
 }
+
+#[test]
+fn a_warm_started_riccati_solve_reaches_the_cold_optimum() {
+    // the second solve of one backend starts its interior point from the
+    // first solve's last QP, shifted by one stage (the RTI guess, wrong here):
+    // the optimum must be the cold one, the contact rows active
+    for soft in [Softness::Hard, Softness::Soft { l1: 100.0, l2: 0.0 }] {
+        let ocp = all_active("tick_0500_ssp_mid", soft);
+        let mut backend = BackendSettings::Riccati(tight()).build().unwrap();
+        let mut cold = Iterate::default();
+        let r0 = backend.solve(&ocp, &mut cold).unwrap();
+        let mut warm = Iterate::default();
+        let r = backend.solve(&ocp, &mut warm).unwrap();
+        assert_eq!(r0.status, SolveStatus::Converged, "{soft:?}");
+        assert_eq!(r.status, SolveStatus::Converged, "{soft:?}");
+        assert!(r0.qp_iterations > r0.iterations, "{soft:?}: no interior point ran");
+        let rel = (r.cost - r0.cost).abs() / r0.cost.abs();
+        assert!(rel <= 1e-9, "{soft:?}: cost {} vs {} ({rel:e})", r.cost, r0.cost);
+        let du = warm
+            .u
+            .iter()
+            .zip(&cold.u)
+            .map(|(a, b)| (a - b).amax())
+            .fold(0.0f64, f64::max);
+        assert!(du <= 1e-6, "{soft:?}: torques differ by {du:e} N m");
+    }
+}

@@ -380,3 +380,20 @@ impl LineSearch {
         alpha
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::eliminated_slack_multiplier;
+
+    #[test]
+    fn a_slack_at_a_tiny_excess_is_a_complementarity_not_a_dual_residual() {
+        // active row met to 1e-11, its multiplier 50 below l1 = 100
+        let (dual, compl) = eliminated_slack_multiplier(50.0, 1e-11);
+        assert_eq!(dual, 0.0);
+        assert!((compl - 5e-10).abs() < 1e-20);
+        // a real excess with the same multiplier: complementarity violated
+        assert_eq!(eliminated_slack_multiplier(50.0, 0.5), (0.0, 25.0));
+        // the rows' multipliers above l1: a stationarity residual
+        assert_eq!(eliminated_slack_multiplier(-3.0, 0.0), (3.0, 0.0));
+    }
+}

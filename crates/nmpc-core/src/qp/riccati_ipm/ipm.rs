@@ -7,8 +7,10 @@
 //! [`super::factor`] sees only `Rᵀ diag(Σ) R` on the θ-block of `Q_n` and
 //! `diag(Σ)` on `R_i`; it factors once and solves twice (predictor, then
 //! corrector with Mehrotra's centering `σ = (μ_aff/μ)³`). The step is
-//! `0.995` of the largest one to the boundary. The dynamics defects enter as
-//! affine terms and shrink by `1 − α` per step.
+//! `0.995` of the largest one to the boundary (with contact rows
+//! `max(0.995, 1 − μ)` of it, and at most 1). The dynamics defects enter as
+//! affine terms and shrink by `1 − α` per step. With contact rows the start
+//! may be the previous solution's ([`super::warm`]).
 
 use super::RiccatiQp;
 use crate::ocp::prediction::split;
@@ -141,6 +143,7 @@ impl RiccatiQp {
     ) -> QpOutcome {
         self.iters = 0;
         if self.equality_step_is_feasible() {
+            self.warm_forget();
             self.accept_equality_step::<SOFT>(step);
             return QpOutcome::Solved;
         }
@@ -274,6 +277,9 @@ impl RiccatiQp {
     ) -> QpOutcome {
         let ns = if SOFT { self.soft.ns } else { 0 };
         let m = self.ipm_start::<SOFT>();
+        if self.rows.nr > 0 {
+            self.warm_apply();
+        }
         let mut dual_scale = 1.0f64;
         let tol = s.qp_tol;
         let max_iter = s.qp_max_iter as usize;
@@ -282,20 +288,24 @@ impl RiccatiQp {
             let (mu, rs_max) = self.inequality_residuals::<SOFT>(m);
             let dyn_max = self.ipm.rdyn.iter().fold(0.0f64, |a, v| a.max(v.amax()));
             if !(mu.is_finite() && rs_max.is_finite()) {
+                self.warm_forget();
                 return QpOutcome::Failed("non-finite interior-point iterate".into());
             }
             let done = rs_max <= tol && dyn_max <= tol && dual_scale <= tol;
-            // soft groups: the multiplier of `−ξ ≤ 0` at a slack ξ > 0 is μ/ξ,
-            // a ξ-stationarity residual in the SQP's KKT test, so with slacks
-            // the gap must close further: total gap m·μ ≤ tol·max(1, |f|), f
-            // the QP objective (clarabel's relative gap). Hard case unchanged.
+            // soft q groups: the multiplier of `−ξ ≤ 0` at a slack ξ > 0 is
+            // μ/ξ, a ξ-stationarity residual in the SQP's KKT test, so with
+            // them the gap must close further: total gap m·μ ≤ tol·max(1, |f|),
+            // f the QP objective (clarabel's relative gap). The soft contact
+            // groups stop on the per-row test as the hard rows: the SQP's test
+            // counts their left-over `rest·ξ ≈ μ` as complementarity
+            // (`kkt::eliminated_slack_multiplier`), so μ ≤ tol is enough.
             let gap_ok = mu <= tol
-                && ((ns == 0 && self.rows.nsc == 0)
-                    || mu * m <= tol * self.qp_objective().abs().max(1.0));
+                && (ns == 0 || mu * m <= tol * self.qp_objective().abs().max(1.0));
             // the iterate meets the hard-case test (the soft case may iterate
             // on for a smaller gap): a breakdown then returns it
             let acceptable = done && mu <= tol;
             if done && gap_ok {
+                self.warm_keep();
                 self.polish_slacks();
                 self.write_step(step, true);
                 return QpOutcome::Solved;
@@ -305,7 +315,7 @@ impl RiccatiQp {
                 return self.breakdown::<SOFT>(acceptable, tol, e, step);
             }
             let amax = self.predictor_corrector::<SOFT>(mu, m);
-            let alpha = (0.995 * amax).min(1.0);
+            let alpha = (self.fraction_to_boundary(mu) * amax).min(1.0);
             if !(alpha > 0.0) || !alpha.is_finite() {
                 return self.breakdown::<SOFT>(
                     acceptable,
@@ -318,6 +328,18 @@ impl RiccatiQp {
             dual_scale *= 1.0 - alpha;
         }
         self.out_of_iterations::<SOFT>(tol, step)
+    }
+
+    /// The fraction `τ` of the largest step to the boundary taken: 0.995;
+    /// with contact rows `max(0.995, 1 − μ)` (IPOPT's rule), so that near the
+    /// solution the gap shrinks superlinearly instead of by 200× per
+    /// iteration (a fixed τ caps the rate at `1/(1 − τ)`).
+    fn fraction_to_boundary(&self, mu: f64) -> f64 {
+        if self.rows.nr > 0 {
+            0.995f64.max(1.0 - mu)
+        } else {
+            0.995
+        }
     }
 
     /// Barrier weights `Σ = λ/s` of every row (and, with soft groups, the
@@ -363,7 +385,7 @@ impl RiccatiQp {
         if self.rows.nr > 0 {
             self.stage_rows_clear_corrector();
         }
-        let amax_aff = self.newton_direction::<SOFT>(0.0);
+        let amax_aff = self.newton_direction::<SOFT>(0.0).min(1.0);
         let mut mu_aff = if self.rows.nr > 0 {
             self.stage_rows_affine(amax_aff)
         } else {
@@ -430,8 +452,10 @@ impl RiccatiQp {
     /// else the iterate as an inexact solution.
     fn out_of_iterations<const SOFT: bool>(&mut self, tol: f64, step: &mut QpStep) -> QpOutcome {
         if self.primal_residual::<SOFT>() > 1e3 * tol.max(1e-9) {
+            self.warm_forget();
             QpOutcome::Infeasible
         } else {
+            self.warm_keep();
             self.polish_slacks();
             self.write_step(step, true);
             QpOutcome::Inexact
@@ -480,7 +504,12 @@ impl RiccatiQp {
         self.newton_rhs::<SOFT>(sigma_mu);
         self.dir.ct.copy_from_slice(&self.ipm.rdyn);
         self.solve_vectors();
-        let amax = self.node_directions::<SOFT>(sigma_mu, 1.0);
+        // with contact rows the largest step is not capped at 1 here, so that
+        // `τ·amax ≥ 1` takes the full step (Mehrotra's `min(1, τ α_max)`) and
+        // the defects and dual scale vanish at once; without them the step
+        // rule is unchanged
+        let a0 = if self.rows.nr > 0 { f64::INFINITY } else { 1.0 };
+        let amax = self.node_directions::<SOFT>(sigma_mu, a0);
         let amax = self.input_directions(sigma_mu, amax);
         if self.rows.nr > 0 {
             self.stage_rows_directions(sigma_mu, amax)

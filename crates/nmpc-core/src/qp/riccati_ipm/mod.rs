@@ -40,10 +40,17 @@
 //! `(4ΣuΣl + (Σu + Σl)(Σ0 + h))/D`) and the gradient `vu − vl + (Σl − Σu) e/D`.
 //! After the solve δξ is back-substituted, then the rows' `δs`, `δλ`. The
 //! start puts ξ at the current excess + 0.1, where the three soft rows hold
-//! with margin (they always can). Soft problems stop on the total gap
+//! with margin (they always can). Soft q groups stop on the total gap
 //! `m·μ ≤ tol·max(1, |f_QP|)` (a slack ξ > 0 leaves `λ0 = μ/ξ`, a residual of
-//! the SQP's ξ-stationarity test); the returned ξ is the linearized excess of
+//! the SQP's ξ-stationarity test), soft contact groups on the per-row test
+//! `μ ≤ tol` as the hard rows (the SQP counts that left-over as
+//! complementarity); the returned ξ is the linearized excess of
 //! the returned Δ (the best slack for it). No soft group: no extra work.
+//!
+//! **With contact rows** (and only then, so the results without them are
+//! those of before) the interior point takes `max(0.995, 1 − μ)` of the step
+//! to the boundary (superlinear near the solution), and starts from the
+//! previous QP's slacks and multipliers when there are any ([`warm`]).
 //!
 //! **Exact shortcut**: the equality-constrained QP (dynamics only) is solved
 //! first by one Riccati pass. If its solution satisfies every inequality it is
@@ -66,13 +73,15 @@
 //! the factorization, the interior-point iterate, the Newton step, the soft
 //! rows), loading the data and writing the step; [`factor`] is the Riccati
 //! recursion, [`ipm`] the shortcut and the interior point, [`soft`] the
-//! elimination of the soft rows. nalgebra only: no file here imports
+//! elimination of the soft rows, [`stage_rows`] the contact rows, [`warm`]
+//! the warm start. nalgebra only: no file here imports
 //! clarabel or the clarabel subsolvers.
 
 mod factor;
 mod ipm;
 mod soft;
 mod stage_rows;
+mod warm;
 
 use crate::ocp::prediction::split;
 use crate::ocp::Ocp;
@@ -118,6 +127,8 @@ pub struct RiccatiQp {
     soft: SoftRows,
     /// the general stage rows (contact constraints)
     rows: StageRows,
+    /// the previous solution, for a warm start (contact rows only)
+    warm: warm::WarmStart,
 }
 
 /// The QP's data, without barrier terms: stage dynamics `(A_j, B_j, d_j)`,
@@ -233,6 +244,7 @@ impl RiccatiQp {
         if self.rows.nr > 0 {
             self.rows.load(d);
         }
+        self.warm_detect(d);
         // contradictory bounds: the QP is infeasible whatever the step
         !ocp.has_contradictory_limits()
     }
@@ -378,6 +390,7 @@ impl RiccatiQp {
         step: &mut QpStep,
     ) -> QpOutcome {
         if !acceptable && self.iters > 5 && self.primal_residual::<SOFT>() > 1e3 * tol.max(1e-9) {
+            self.warm_forget();
             return QpOutcome::Infeasible;
         }
         self.accept_or_fail(acceptable, e, step)
@@ -393,10 +406,12 @@ impl RiccatiQp {
         step: &mut QpStep,
     ) -> QpOutcome {
         if acceptable {
+            self.warm_keep();
             self.polish_slacks();
             self.write_step(step, true);
             QpOutcome::Solved
         } else {
+            self.warm_forget();
             QpOutcome::Failed(e.into())
         }
     }
@@ -460,5 +475,7 @@ impl QpSubsolver for RiccatiQp {
         self.iters
     }
 
-    fn reset(&mut self) {}
+    fn reset(&mut self) {
+        self.warm_forget();
+    }
 }
