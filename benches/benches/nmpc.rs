@@ -427,10 +427,37 @@ fn replayed_ocps(rec: &Recording, horizon: (usize, usize)) -> Vec<Ocp> {
         .collect()
 }
 
+/// One untimed replay: statuses, SQP and interior-point iterations per
+/// tick (what the contact rows' cost per tick comes from), to stderr.
+fn report_iterations(rec: &Recording, settings: &NmpcSettings, name: &str) {
+    let mut r = Replay::with_settings(rec, settings.clone(), false);
+    let mut statuses = std::collections::BTreeMap::<&str, usize>::new();
+    let (mut sqp, mut qp, mut with_ipm) = (0, 0, 0);
+    for _ in 1..=TICKS {
+        let (out, _) = r.tick();
+        *statuses.entry(out.status.as_str()).or_default() += 1;
+        if let Some(rep) = out.report {
+            sqp += rep.iterations;
+            qp += rep.qp_iterations;
+            // the equality shortcut counts 0 (clarabel) or 1 (riccati)
+            with_ipm += usize::from(rep.qp_iterations > rep.iterations);
+        }
+    }
+    let t = TICKS as f64;
+    eprintln!(
+        "nmpc 20x10 {name}_contact: statuses {statuses:?}; per tick: SQP iterations {:.2}, QP interior-point iterations {:.2} ({:.2} per QP); ticks with an interior point {with_ipm}",
+        sqp as f64 / t,
+        qp as f64 / t,
+        qp as f64 / sqp.max(1) as f64
+    );
+}
+
 /// Issue #16: every contact group on (soft, as in
 /// `scenarios/flat-foot-contact.ron`: f_min 20 N, μ_c 0.6, CoP in
 /// [−0.05, 0.12] m — the flat-foot sole, so rows are active on some of the
-/// replayed paper ticks), 20x10: `nmpc/<backend>_contact/20x10`.
+/// replayed paper ticks), 20x10: `nmpc/<backend>_contact/20x10`. Before
+/// timing, one untimed replay per backend prints its statuses and SQP and
+/// interior-point iterations per tick ([`report_iterations`]).
 fn bench_contact(c: &mut Criterion) {
     use nmpc_core::{ContactConstraints, CopGroup, FrictionGroup, NormalForceGroup, Softness};
     let rec = record();
@@ -454,6 +481,7 @@ fn bench_contact(c: &mut Criterion) {
         let mut settings = rec.settings.clone();
         settings.solver = b.clone();
         settings.contact = contact;
+        report_iterations(&rec, &settings, name);
         let mut replay = Replay::with_settings(&rec, settings, prep);
         group.bench_function(
             BenchmarkId::new(format!("{name}_contact"), "20x10"),
