@@ -210,6 +210,7 @@ impl RiccatiQp {
             *v = vec![[0.0; 5]; n1];
         }
         self.soft.wh = vec![[0.0; 10]; n1];
+        self.warm = warm::WarmStart::default();
     }
 
     /// Load the QP data; false if the bounds are contradictory.

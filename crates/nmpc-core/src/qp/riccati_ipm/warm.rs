@@ -4,13 +4,13 @@
 //!
 //! After a solve that ran the interior point, its slacks and multipliers of
 //! every row (q, τ, soft q slacks, contact rows and their slacks) are kept,
-//! with the torques the step leads to, `u + Δτ`. A QP whose torques equal
-//! those is the next SQP iteration after a full step: it starts from them as
-//! they are. Any other is taken for the next tick, which the controller
-//! shifted by one control interval (the RTI case): it starts from them
-//! shifted by one stage, the last repeated. (That guess is checked by
-//! nothing; when it is wrong — a new problem, a re-phased reference — the
-//! start is merely worse.) The interior point then starts at `Δ = 0` with
+//! with the torques the step leads to, `u + Δτ`. The next QP starts from
+//! them as they are (the next SQP iteration: its torques equal those after
+//! a full step, are near them after a shorter one) or shifted by one stage,
+//! the last repeated (the next tick, which the controller shifted by one
+//! control interval: the RTI case), whichever alignment's torques are
+//! nearer the QP's. (When neither fits — a new problem, a re-phased
+//! reference — the start is merely worse.) The interior point then starts at `Δ = 0` with
 //! those slacks and multipliers, each pair moved off the boundary as
 //! HPIPM's warm start does, here to `s λ ≥ μ_w` = [`WARM_MU`] by raising
 //! the smaller of the two ([`recentre`]). A solve that ends otherwise (the
@@ -23,7 +23,7 @@
 //!
 //! Measured (paper replay of the `nmpc/*_contact/20x10` bench, every
 //! contact group soft): mean interior-point iterations per RTI tick 5.2
-//! cold → 3.5 warm; per converged tick 15.6 → 11.9.
+//! cold → 3.5 warm; per converged tick 15.6 → 11.8.
 
 use super::RiccatiQp;
 use crate::ocp::contact::SLOTS;
@@ -87,7 +87,8 @@ fn recentre(s: &mut f64, l: &mut f64) {
 
 impl RiccatiQp {
     /// At load: how the QP of `d` continues the kept solution (shift 0 or
-    /// 1, see the module documentation). Nothing without contact rows.
+    /// 1, the nearer; see the module documentation). Nothing without
+    /// contact rows.
     pub(super) fn warm_detect(&mut self, d: &QpData) {
         let w = &mut self.warm;
         w.shift = None;
@@ -100,7 +101,15 @@ impl RiccatiQp {
         if !w.valid || w.u_next.len() != d.u.len() || d.u.is_empty() {
             return;
         }
-        w.shift = Some(if d.u == w.u_next.as_slice() { 0 } else { 1 });
+        // the alignment whose torques are nearer: 0 after an SQP step (equal
+        // after a full one), 1 after the controller's shift (equal then)
+        let n = d.u.len();
+        let dist = |sh: usize| {
+            (0..n).fold(0.0f64, |m, i| {
+                m.max((d.u[i] - w.u_next[(i + sh).min(n - 1)]).amax())
+            })
+        };
+        w.shift = Some(if dist(0) <= dist(1) { 0 } else { 1 });
     }
 
     /// Keep the interior point's solution for the next QP (contact rows only).
