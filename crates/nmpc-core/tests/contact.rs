@@ -547,8 +547,14 @@ fn a_warm_started_riccati_solve_reaches_the_cold_optimum() {
     // the second solve of one backend starts its interior point from the
     // first solve's last QP, shifted by one stage (the RTI guess, wrong here):
     // the optimum must be the cold one, the contact rows active
-    for soft in [Softness::Hard, Softness::Soft { l1: 100.0, l2: 0.0 }] {
-        let ocp = all_active("tick_0500_ssp_mid", soft);
+    let soft_q = Softness::Soft { l1: 10.0, l2: 0.0 };
+    for (soft, q_soft) in [
+        (Softness::Hard, Softness::Hard),
+        (Softness::Soft { l1: 100.0, l2: 0.0 }, Softness::Hard),
+        (Softness::Soft { l1: 100.0, l2: 0.0 }, soft_q),
+    ] {
+        let mut ocp = all_active("tick_0500_ssp_mid", soft);
+        ocp.q_soft = [q_soft; 5];
         let mut backend = BackendSettings::Riccati(tight()).build().unwrap();
         let mut cold = Iterate::default();
         let r0 = backend.solve(&ocp, &mut cold).unwrap();
@@ -556,9 +562,17 @@ fn a_warm_started_riccati_solve_reaches_the_cold_optimum() {
         let r = backend.solve(&ocp, &mut warm).unwrap();
         assert_eq!(r0.status, SolveStatus::Converged, "{soft:?}");
         assert_eq!(r.status, SolveStatus::Converged, "{soft:?}");
-        assert!(r0.qp_iterations > r0.iterations, "{soft:?}: no interior point ran");
+        assert!(
+            r0.qp_iterations > r0.iterations,
+            "{soft:?}: no interior point ran"
+        );
         let rel = (r.cost - r0.cost).abs() / r0.cost.abs();
-        assert!(rel <= 1e-9, "{soft:?}: cost {} vs {} ({rel:e})", r.cost, r0.cost);
+        assert!(
+            rel <= 1e-9,
+            "{soft:?}: cost {} vs {} ({rel:e})",
+            r.cost,
+            r0.cost
+        );
         let du = warm
             .u
             .iter()

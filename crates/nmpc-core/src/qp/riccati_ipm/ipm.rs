@@ -299,8 +299,8 @@ impl RiccatiQp {
             // groups stop on the per-row test as the hard rows: the SQP's test
             // counts their left-over `rest·ξ ≈ μ` as complementarity
             // (`kkt::eliminated_slack_multiplier`), so μ ≤ tol is enough.
-            let gap_ok = mu <= tol
-                && (ns == 0 || mu * m <= tol * self.qp_objective().abs().max(1.0));
+            let gap_ok =
+                mu <= tol && (ns == 0 || mu * m <= tol * self.qp_objective().abs().max(1.0));
             // the iterate meets the hard-case test (the soft case may iterate
             // on for a smaller gap): a breakdown then returns it
             let acceptable = done && mu <= tol;
