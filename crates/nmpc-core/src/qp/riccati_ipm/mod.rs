@@ -50,7 +50,7 @@
 //! **With contact rows** (and only then, so the results without them are
 //! those of before) the interior point takes `max(0.995, 1 − μ)` of the step
 //! to the boundary (superlinear near the solution), and starts from the
-//! previous QP's slacks and multipliers when there are any ([`warm`]).
+//! previous QP's slacks and multipliers when there are any (`warm.rs`).
 //!
 //! **Exact shortcut**: the equality-constrained QP (dynamics only) is solved
 //! first by one Riccati pass. If its solution satisfies every inequality it is
@@ -73,7 +73,7 @@
 //! the factorization, the interior-point iterate, the Newton step, the soft
 //! rows), loading the data and writing the step; [`factor`] is the Riccati
 //! recursion, [`ipm`] the shortcut and the interior point, [`soft`] the
-//! elimination of the soft rows, [`stage_rows`] the contact rows, [`warm`]
+//! elimination of the soft rows, `stage_rows` the contact rows, `warm`
 //! the warm start. nalgebra only: no file here imports
 //! clarabel or the clarabel subsolvers.
 
