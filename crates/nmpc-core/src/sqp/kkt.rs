@@ -4,11 +4,11 @@
 //! violation) ≤ `tol_primal`, scaled stationarity `‖∇f + ∇cᵀy‖∞ / s_d ≤ tol_dual`
 //! with `s_d = max(100, ‖y‖₁/m)/100` (over all rows but `ξ ≥ 0`, whose
 //! multiplier is eliminated from the ξ-stationarity), and complementarity
-//! ≤ `tol_compl` ([`kkt_measures`]).
+//! ≤ `tol_compl` (`kkt_measures`).
 //!
-//! Globalization: a backtracking line search ([`LineSearch`]) on the exact
+//! Globalization: a backtracking line search (`LineSearch`) on the exact
 //! L1 merit `φ(z) = f(z) + μ (‖d‖₁ + ‖hard bound violations‖₁)` with `μ`
-//! above the largest multiplier of those rows ([`merit_multiplier`]; Armijo
+//! above the largest multiplier of those rows (`merit_multiplier`; Armijo
 //! condition on the directional derivative `∇fᵀΔz − μ ·infeasibility`); `f`
 //! includes the soft-limit penalty at the excess, whose model decrease is
 //! bounded by convexity as `P_QP(ξ) − P(z)`.

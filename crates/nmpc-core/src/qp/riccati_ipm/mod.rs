@@ -71,8 +71,8 @@
 //!
 //! The files: this one holds the solver's state ([`RiccatiQp`]: the QP data,
 //! the factorization, the interior-point iterate, the Newton step, the soft
-//! rows), loading the data and writing the step; [`factor`] is the Riccati
-//! recursion, [`ipm`] the shortcut and the interior point, [`soft`] the
+//! rows), loading the data and writing the step; `factor` is the Riccati
+//! recursion, `ipm` the shortcut and the interior point, `soft` the
 //! elimination of the soft rows, `stage_rows` the contact rows, `warm`
 //! the warm start. nalgebra only: no file here imports
 //! clarabel or the clarabel subsolvers.
