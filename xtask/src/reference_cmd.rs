@@ -6,7 +6,8 @@
 //!
 //! Reads the top-level fields `model` (optional, `biped_model::ModelParams`,
 //! default spec Section 2), `gait` (`traj_gen::GaitParams`) and
-//! `initial_state` (`traj_gen::InitialState`) of a RON scenario file (any
+//! `initial_state` (`traj_gen::InitialState`, or `Periodic`: the gait's own
+//! periodic start, as in walker-sim's scenarios) of a RON scenario file (any
 //! other fields are ignored, so it works on full scenario files), builds the
 //! reference and samples it every `--dt` seconds from 0 to the last
 //! touchdown. `--csv` writes the samples to stdout, `--out FILE` to a file;
@@ -97,9 +98,46 @@ fn load(path: &Path) -> Result<Inputs, CmdError> {
         |name: &str| CmdError::usage(format!("--scenario `{shown}`: missing field `{name}`"));
     let model = field::<ModelParams>(&shown, &map, "model")?.unwrap_or_default();
     let gait = field::<GaitParams>(&shown, &map, "gait")?.ok_or_else(|| missing("gait"))?;
-    let init = field::<InitialState>(&shown, &map, "initial_state")?
-        .ok_or_else(|| missing("initial_state"))?;
+    let init = match map.get(&ron::Value::String("initial_state".into())) {
+        // a bare identifier (`Periodic`): `ron::Value` drops its name, so
+        // the field is read again with the scenario's own reader
+        Some(ron::Value::Unit) => periodic_start(&shown, &text, &model, &gait)?,
+        _ => field::<InitialState>(&shown, &map, "initial_state")?
+            .ok_or_else(|| missing("initial_state"))?,
+    };
     Ok(Inputs { model, gait, init })
+}
+
+/// `initial_state: Periodic` (walker-sim's scenario form): the gait's own
+/// periodic start of double support.
+fn periodic_start(
+    shown: &str,
+    text: &str,
+    model: &ModelParams,
+    gait: &GaitParams,
+) -> Result<InitialState, CmdError> {
+    #[derive(serde::Deserialize)]
+    #[serde(rename = "Scenario")]
+    struct Only {
+        initial_state: walker_sim::InitialStateSpec,
+    }
+    let bad = |e: &dyn std::fmt::Display| {
+        CmdError::usage(format!("--scenario `{shown}`: field `initial_state`: {e}"))
+    };
+    let only: Only = ron::Options::default()
+        .from_str(text)
+        .map_err(|e| bad(&e))?;
+    match only.initial_state {
+        walker_sim::InitialStateSpec::Explicit(x) => Ok(x),
+        walker_sim::InitialStateSpec::Periodic => {
+            let m = BipedModel::new(*model).map_err(|e| bad(&e))?;
+            InitialState::periodic(&m, gait).map_err(|e| {
+                bad(&format!(
+                    "`Periodic`: the gait has no periodic start of double support: {e}"
+                ))
+            })
+        }
+    }
 }
 
 /// The cells of one CSV row, in the order of [`csv_header`]: time to 6

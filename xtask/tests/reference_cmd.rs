@@ -189,3 +189,44 @@ fn the_fast_example_gaits_run() {
         assert!((v - want).abs() < 0.02, "{name}: mean hip speed {v}");
     }
 }
+
+/// `initial_state: Periodic` (walker-sim's scenario form) starts the
+/// reference at the gait's own periodic start; a misspelled identifier is
+/// refused naming the field.
+#[test]
+fn a_periodic_initial_state_starts_at_the_gaits_periodic_start() {
+    let gait = traj_gen::GaitParams::paper();
+    let model = biped_model::BipedModel::new(biped_model::ModelParams::default()).unwrap();
+    let p = traj_gen::InitialState::periodic(&model, &gait).unwrap();
+    for (k, text) in [
+        format!("Scenario(\n    name: \"p\",\n    initial_state: Periodic,\n    {GAIT},\n)\n"),
+        format!("(\n    {GAIT},\n    initial_state: Periodic,\n)\n"),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let path = temp_file(&format!("periodic{k}.ron"), text);
+        let o = xtask(&["reference", "--scenario", path.to_str().unwrap(), "--csv"]);
+        assert!(o.status.success(), "{k}: {}", stderr(&o));
+        let first = rows(&stdout(&o))[0].clone();
+        for i in 0..5 {
+            let th: f64 = first[3 + i].parse().unwrap();
+            assert!(
+                (th - p.theta_deg[i].to_radians()).abs() < 1e-9,
+                "{k}: θ{} = {th} vs {}",
+                i + 1,
+                p.theta_deg[i].to_radians()
+            );
+        }
+        // not the seed's start
+        let th1: f64 = first[3].parse().unwrap();
+        assert!((th1 - THETA_DEG[0].to_radians()).abs() > 1e-3);
+    }
+    let path = temp_file(
+        "periodik.ron",
+        &format!("(\n    {GAIT},\n    initial_state: Periodik,\n)\n"),
+    );
+    let o = xtask(&["reference", "--scenario", path.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("initial_state"), "{}", stderr(&o));
+}
