@@ -210,20 +210,6 @@ fn phase(s: &str) -> Option<Phase> {
         .find(|p| p.as_str() == s)
 }
 
-fn status(s: &str) -> Option<SolveStatus> {
-    use SolveStatus::*;
-    [
-        Converged,
-        RealTimeIteration,
-        MaxIterations,
-        TimeLimit,
-        Infeasible,
-        NumericalFailure,
-    ]
-    .into_iter()
-    .find(|x| x.as_str() == s)
-}
-
 /// Read a log.csv (see the module docs for the columns).
 ///
 /// # Errors
@@ -289,7 +275,8 @@ fn read_row(
     let st = c.cell(rec, "status").unwrap_or("");
     let status = match st {
         "" => SolveStatus::Converged, // not drawn: a log without it plots
-        s => status(s).ok_or_else(|| c.err(line, "status", &format!("unknown status `{s}`")))?,
+        s => SolveStatus::from_name(s)
+            .ok_or_else(|| c.err(line, "status", &format!("unknown status `{s}`")))?,
     };
     let s = |col: &str| c.f(rec, line, col);
     Ok(LogRow {

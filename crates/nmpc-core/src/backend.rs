@@ -51,6 +51,47 @@ impl SolveStatus {
             SolveStatus::NumericalFailure => "numerical_failure",
         }
     }
+
+    /// Every status, in declaration order.
+    pub const ALL: [SolveStatus; 6] = [
+        SolveStatus::Converged,
+        SolveStatus::RealTimeIteration,
+        SolveStatus::MaxIterations,
+        SolveStatus::TimeLimit,
+        SolveStatus::Infeasible,
+        SolveStatus::NumericalFailure,
+    ];
+
+    /// The status whose log name ([`SolveStatus::as_str`]) is `name`.
+    pub fn from_name(name: &str) -> Option<SolveStatus> {
+        Self::ALL.into_iter().find(|x| x.as_str() == name)
+    }
+}
+
+#[cfg(test)]
+mod status_tests {
+    use super::SolveStatus;
+
+    /// `ALL` lists every variant (the match makes a new one a compile
+    /// error here), and every log name reads back to its status.
+    #[test]
+    fn every_status_name_reads_back() {
+        for s in SolveStatus::ALL {
+            match s {
+                SolveStatus::Converged
+                | SolveStatus::RealTimeIteration
+                | SolveStatus::MaxIterations
+                | SolveStatus::TimeLimit
+                | SolveStatus::Infeasible
+                | SolveStatus::NumericalFailure => {}
+            }
+            assert_eq!(SolveStatus::from_name(s.as_str()), Some(s));
+        }
+        let names: std::collections::HashSet<_> =
+            SolveStatus::ALL.iter().map(|s| s.as_str()).collect();
+        assert_eq!(names.len(), SolveStatus::ALL.len());
+        assert_eq!(SolveStatus::from_name("Converged"), None);
+    }
 }
 
 /// The lower-case log name ([`SolveStatus::as_str`]).
