@@ -97,13 +97,19 @@ struct Recording {
 }
 
 fn record() -> Recording {
-    let sc = Scenario::from_ron(PAPER, "scenarios/paper.ron").expect("paper scenario");
+    record_from(PAPER, "scenarios/paper.ron", T_START)
+}
+
+/// Run `text`'s scenario in closed loop up to `t_start` and record the
+/// inputs of the next `TICKS + 1` control ticks.
+fn record_from(text: &str, name: &str, t_start: f64) -> Recording {
+    let sc = Scenario::from_ron(text, name).expect("scenario");
     let opts = RunOptions::default();
     let tc = sc.simulation.control_period;
     let mut sim = Simulation::new(&sc, &opts).expect("simulation");
-    while sim.plant().state().t < T_START - tc - 1e-9 {
+    while sim.plant().state().t < t_start - tc - 1e-9 {
         sim.step();
-        assert!(!sim.finished(), "the run ended before {T_START} s");
+        assert!(!sim.finished(), "the run ended before {t_start} s");
     }
     let mut ticks = Vec::new();
     let mut ocps = Vec::new();
@@ -445,7 +451,7 @@ fn report_iterations(rec: &Recording, settings: &NmpcSettings, name: &str) {
     }
     let t = TICKS as f64;
     eprintln!(
-        "nmpc 20x10 {name}_contact: statuses {statuses:?}; per tick: SQP iterations {:.2}, QP interior-point iterations {:.2} ({:.2} per QP); ticks with an interior point {with_ipm}",
+        "nmpc 20x10 {name}: statuses {statuses:?}; per tick: SQP iterations {:.2}, QP interior-point iterations {:.2} ({:.2} per QP); ticks with an interior point {with_ipm}",
         sqp as f64 / t,
         qp as f64 / t,
         qp as f64 / sqp.max(1) as f64
@@ -481,7 +487,7 @@ fn bench_contact(c: &mut Criterion) {
         let mut settings = rec.settings.clone();
         settings.solver = b.clone();
         settings.contact = contact;
-        report_iterations(&rec, &settings, name);
+        report_iterations(&rec, &settings, &format!("{name}_contact"));
         let mut replay = Replay::with_settings(&rec, settings, prep);
         group.bench_function(
             BenchmarkId::new(format!("{name}_contact"), "20x10"),
@@ -501,5 +507,71 @@ fn bench_contact(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_ticks, bench_layers, bench_contact);
+/// Issue #16 on an instance the rows are made for: the closed loop of
+/// `scenarios/long-sole-push-contact.ron` (0.07/0.19 m sole, rows CoP in
+/// [−0.02, 0.14] m, μ_c 0.6, f_min 20 N, each soft l1 = 100; riccati-rti,
+/// observer on), which walks its 10 steps only with the rows, recorded over
+/// the 60 N hip push (t ≈ 3.30..4.30 s: the push at 3.4–3.6 s, the
+/// touchdown near 4.0 s, double support). Unlike `bench_contact`, whose
+/// replayed paper states need a centre of pressure beyond the sole, the
+/// states here are those of a controller that plans with the rows.
+/// `nmpc/<backend>_contact_walk/20x10`; iterations are printed first.
+fn bench_contact_walk(c: &mut Criterion) {
+    let rec = record_from(
+        include_str!("../../scenarios/long-sole-push-contact.ron"),
+        "scenarios/long-sole-push-contact.ron",
+        3.3,
+    );
+    assert!(
+        !rec.settings.contact.is_off(),
+        "the scenario has contact rows"
+    );
+    // the paper scenario's converged settings (as `bench_contact`)
+    let conv = SqpSettings {
+        max_iter: 10,
+        time_limit: 0.5,
+        ..SqpSettings::default()
+    };
+    let rti = SqpSettings {
+        mode: SqpMode::RealTimeIteration,
+        rti_steps: 1,
+        ..conv.clone()
+    };
+    let mut group = c.benchmark_group("nmpc");
+    group.sampling_mode(SamplingMode::Flat);
+    group.sample_size(20);
+    for (name, b) in [
+        ("sqp_converged", BackendSettings::Sqp(conv.clone())),
+        ("riccati_converged", BackendSettings::Riccati(conv)),
+        ("riccati_rti", BackendSettings::Riccati(rti)),
+    ] {
+        let mut settings = rec.settings.clone();
+        settings.solver = b;
+        report_iterations(&rec, &settings, &format!("{name}_contact_walk"));
+        let mut replay = Replay::with_settings(&rec, settings, false);
+        group.bench_function(
+            BenchmarkId::new(format!("{name}_contact_walk"), "20x10"),
+            |bch| {
+                bch.iter_custom(|iters| {
+                    let mut total = Duration::ZERO;
+                    for _ in 0..iters {
+                        let (out, dt) = replay.tick();
+                        total += dt;
+                        black_box(out);
+                    }
+                    total
+                })
+            },
+        );
+    }
+    group.finish();
+}
+
+criterion_group!(
+    benches,
+    bench_ticks,
+    bench_layers,
+    bench_contact,
+    bench_contact_walk
+);
 criterion_main!(benches);
