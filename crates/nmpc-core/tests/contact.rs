@@ -87,6 +87,7 @@ fn with_all_groups(ocp: &Ocp, soft: Softness) -> Ocp {
 
 #[test]
 fn stage_rows_match_finite_differences_through_the_impact_map() {
+    // (and the stage linearization's rows are those of `contact_rows`)
     // the touchdown fixture has an impact stage in the horizon
     let ocp = with_all_groups(&load("tick_0900_touchdown_in_horizon"), Softness::Hard);
     let j = ocp
@@ -104,6 +105,11 @@ fn stage_rows_match_finite_differences_through_the_impact_map() {
         let mut lin = ContactLinearization::default();
         ocp.contact_rows(&mut ws, jj, &x, &uu, true, &mut lin)
             .unwrap();
+        // the stage's linearization takes its rows from the integrator's
+        // first model evaluation: the same rows, bit for bit
+        let mut st = StageLinearization::default();
+        ocp.linearize_stage(&mut ws, jj, &x, &uu, &mut st).unwrap();
+        assert_eq!(st.contact, lin, "stage {jj}: rows of the linearization");
         let mut v = ContactLinearization::default();
         let mut g = |x: &Vec10, u: &Vec5| {
             ocp.contact_rows(&mut ws, jj, x, u, false, &mut v).unwrap();

@@ -90,6 +90,23 @@ pub fn contact_forces(
     } else {
         model.forward_dynamics(data, phase, &th, &thd, &t)?
     };
+    Ok(contact_forces_at(model, data, phase, x, &acc, jac))
+}
+
+/// [`contact_forces`] from a model evaluation already in `data`: the
+/// accelerations `acc` (and with `jac` their derivatives) of
+/// `forward_dynamics(_derivatives)` at `x` and `tau` in `phase`. The
+/// linearization of a stage takes them from its integrator's first
+/// evaluation, which is at the same point ([`Ocp::linearize_stage`]).
+pub(super) fn contact_forces_at(
+    model: &BipedModel,
+    data: &BipedData,
+    phase: Phase,
+    x: &Vec10,
+    acc: &Vec5,
+    jac: bool,
+) -> ContactForces {
+    let (th, thd) = split(x);
     let lam = if phase == Phase::Dsp {
         data.lambda
     } else {
@@ -145,7 +162,7 @@ pub fn contact_forces(
         out.d_x.fixed_view_mut::<2, 5>(0, 5).copy_from(&fv);
         out.d_tau.fixed_view_mut::<2, 5>(0, 0).copy_from(&fu);
     }
-    Ok(out)
+    out
 }
 
 /// Contact rows of one stage at the iterate: values of the eight slots and
@@ -270,12 +287,28 @@ impl Ocp {
             *x
         };
         let f = contact_forces(&self.model, &mut ws.data, s.phase, &xs, u, jac)?;
+        self.contact_rows_of(j, &f, u, jac.then_some(&d), out);
+        Ok(())
+    }
+
+    /// The rows of stage `j` from its contact forces `f` at torque `u`;
+    /// with `d_impact` (the Jacobian of the stage's impact map, when it
+    /// starts with one, else ignored) also their gradients.
+    pub(super) fn contact_rows_of(
+        &self,
+        j: usize,
+        f: &ContactForces,
+        u: &Vec5,
+        d_impact: Option<&Mat10>,
+        out: &mut ContactLinearization,
+    ) {
+        let s = &self.stages[j];
         let (k, c0) = row_coefficients(&self.contact, s.phase);
         let v = [f.stance[0], f.stance[1], f.rear[0], f.rear[1], u[0]];
         for r in 0..SLOTS {
             out.g[r] = c0[r] + (0..5).map(|i| k[r][i] * v[i]).sum::<f64>();
         }
-        if jac {
+        if let Some(d) = d_impact {
             let km = SMatrix::<f64, SLOTS, 4>::from_fn(|r, i| k[r][i]);
             let mut gx = km * f.d_x;
             if s.impact_at_start {
@@ -287,7 +320,6 @@ impl Ocp {
                 out.gu[(r, 0)] += k[r][4];
             }
         }
-        Ok(())
     }
 
     /// Contact rows of every stage at `(u, x_1..x_Np)` (values only), or

@@ -144,6 +144,29 @@ pub fn integrate(
     dt: f64,
     jac: Option<(&mut Mat10, &mut Mat10x5)>,
 ) -> Result<Vec10, DynamicsError> {
+    integrate_tapped(model, ws, settings, phase, x, tau, dt, jac, None)
+}
+
+/// What [`integrate_tapped`] hands its tap: the model data of the first
+/// evaluation of the dynamics (at `x` and `tau`, with the derivatives when
+/// the Jacobians are asked) and its accelerations `θ̈`.
+pub(super) type FirstEvaluation<'a> = &'a mut dyn FnMut(&BipedData, &Vec5);
+
+/// [`integrate`], calling `tap` (if any) right after the first evaluation
+/// of the dynamics, the one at the start `(x, τ)`: the contact rows of a
+/// stage are functions of that evaluation, so they need no evaluation of
+/// their own. The integration itself is the same, operation for operation.
+pub(super) fn integrate_tapped(
+    model: &BipedModel,
+    ws: &mut PredictionWorkspace,
+    settings: &IntegratorSettings,
+    phase: Phase,
+    x: &Vec10,
+    tau: &Vec5,
+    dt: f64,
+    jac: Option<(&mut Mat10, &mut Mat10x5)>,
+    mut tap: Option<FirstEvaluation<'_>>,
+) -> Result<Vec10, DynamicsError> {
     let torque = actuator_to_generalized(tau);
     let h = dt / settings.substeps as f64;
     let want = jac.is_some();
@@ -154,6 +177,9 @@ pub fn integrate(
         match settings.method {
             IntegratorMethod::Euler => {
                 let (k1, fa, fb, fu) = rhs(model, ws, phase, &xs, &torque, want)?;
+                if let Some(t) = tap.take() {
+                    t(&ws.data, &k1.fixed_rows::<5>(5).into_owned());
+                }
                 if want {
                     let phi_x = Mat10::identity() + f_times(&fa, &fb, &Mat10::identity()) * h;
                     let mut phi_u = Mat10x5::zeros();
@@ -165,6 +191,9 @@ pub fn integrate(
             }
             IntegratorMethod::Rk4 => {
                 let (k1, fa1, fb1, fu1) = rhs(model, ws, phase, &xs, &torque, want)?;
+                if let Some(t) = tap.take() {
+                    t(&ws.data, &k1.fixed_rows::<5>(5).into_owned());
+                }
                 let x2 = xs + k1 * (0.5 * h);
                 let (k2, fa2, fb2, fu2) = rhs(model, ws, phase, &x2, &torque, want)?;
                 let x3 = xs + k2 * (0.5 * h);

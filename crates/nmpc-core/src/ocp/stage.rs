@@ -3,11 +3,13 @@
 //! Jacobian chained in front of the integrator's when the stage starts with a
 //! touchdown), and the rollout of the whole horizon.
 
-use super::contact::ContactLinearization;
-use super::prediction::{impact_switch, integrate, PredictionWorkspace};
+use super::contact::{contact_forces_at, ContactLinearization};
+use super::prediction::{
+    impact_switch, integrate, integrate_tapped, FirstEvaluation, PredictionWorkspace,
+};
 use super::Ocp;
 use crate::{Mat10, Mat10x5, Vec10};
-use biped_model::{DynamicsError, Vec5};
+use biped_model::{BipedData, DynamicsError, Vec5};
 
 /// Evaluation of one stage: end state and Jacobians.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,7 +67,11 @@ impl Ocp {
     }
 
     /// Evaluate and linearize stage `j` at `(x, u)`, with its contact rows
-    /// when the problem has contact groups.
+    /// when the problem has contact groups. The rows are functions of the
+    /// model at the stage's start, which the integrator's first evaluation
+    /// computes (with the derivatives): they are taken from it
+    /// ([`integrate_tapped`]), the same values as [`Ocp::contact_rows`]
+    /// without a model evaluation of their own.
     ///
     /// # Errors
     /// [`DynamicsError`] from the model.
@@ -77,37 +83,36 @@ impl Ocp {
         u: &Vec5,
         out: &mut StageLinearization,
     ) -> Result<(), DynamicsError> {
-        if self.has_contact() {
-            self.contact_rows(ws, j, x, u, true, &mut out.contact)?;
-        }
         let s = &self.stages[j];
-        if s.impact_at_start {
-            let mut d = Mat10::zeros();
-            let xs = impact_switch(&self.model, &mut ws.data, x, Some(&mut d))?;
-            let mut a = Mat10::zeros();
-            out.x_next = integrate(
-                &self.model,
-                ws,
-                &self.integrator,
-                s.phase,
-                &xs,
-                u,
-                self.dt,
-                Some((&mut a, &mut out.b)),
-            )?;
-            out.a = a * d;
+        let mut d = Mat10::zeros();
+        let xs = if s.impact_at_start {
+            impact_switch(&self.model, &mut ws.data, x, Some(&mut d))?
         } else {
-            out.x_next = integrate(
-                &self.model,
-                ws,
-                &self.integrator,
-                s.phase,
-                x,
-                u,
-                self.dt,
-                Some((&mut out.a, &mut out.b)),
-            )?;
-        }
+            *x
+        };
+        let contact = &mut out.contact;
+        let mut rows = |data: &BipedData, acc: &Vec5| {
+            let f = contact_forces_at(&self.model, data, s.phase, &xs, acc, true);
+            self.contact_rows_of(j, &f, u, Some(&d), contact);
+        };
+        let tap: Option<FirstEvaluation<'_>> = if self.has_contact() {
+            Some(&mut rows)
+        } else {
+            None
+        };
+        let mut a = Mat10::zeros();
+        out.x_next = integrate_tapped(
+            &self.model,
+            ws,
+            &self.integrator,
+            s.phase,
+            &xs,
+            u,
+            self.dt,
+            Some((&mut a, &mut out.b)),
+            tap,
+        )?;
+        out.a = if s.impact_at_start { a * d } else { a };
         Ok(())
     }
 
