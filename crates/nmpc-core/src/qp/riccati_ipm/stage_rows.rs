@@ -16,6 +16,12 @@
 //! semi-definite) and the vector `v' = v − Σ_g w_g e_g / D_g`. Hard groups:
 //! `W = diag(Σ)`, `v' = v`. Slots of groups that are off do not exist; a
 //! rear-foot slot in SSP is an inert row `0 ≤ 1`.
+//!
+//! The work per stage follows the rows that have a gradient (the *live*
+//! ones: the inert rear-foot rows of SSP have none): the Hessian blocks are
+//! the sum `Σ_r Σ_r a_r a_rᵀ − Σ_g (W a)_g (W a)_gᵀ / D_g` of rank-one terms
+//! over them (upper triangle, then mirrored) instead of dense products with
+//! the 8×8 `W`, and the row products `a_r δ`, `Aᵀ v'` skip the others.
 
 use super::RiccatiQp;
 use crate::ocp::contact::{SLOTS, SLOT_INFO};
@@ -25,8 +31,9 @@ use crate::{Mat10, Mat10x5, Vec10, Vec5};
 use biped_model::Mat5;
 use nalgebra::SMatrix;
 
-type Mat8 = SMatrix<f64, SLOTS, SLOTS>;
 type Row8 = [f64; SLOTS];
+/// A row's gradient `a_r = [C D]_r` in `(Δx_j, Δτ)`.
+type Grad = [f64; 15];
 
 /// Largest margin of a soft group's starting slack past its rows' excess.
 const START_MARGIN: f64 = 1e-1;
@@ -42,8 +49,12 @@ pub(super) struct StageRows {
     /// per group (0 normal, 1 friction, 2 CoP): `Some((l1, h))` when soft
     pub(super) soft: [Option<(f64, f64)>; 3],
     pub(super) nsc: usize,
-    pub(super) c: Vec<SMatrix<f64, SLOTS, 10>>,
-    pub(super) d: Vec<SMatrix<f64, SLOTS, 5>>,
+    /// per stage: the rows' gradients `a_r = [C D]_r` by slot
+    pub(super) a: Vec<[Grad; SLOTS]>,
+    /// per stage: the live slots (on, with a nonzero gradient), in order,
+    /// and their number
+    pub(super) live: Vec<[usize; SLOTS]>,
+    pub(super) nlive: Vec<usize>,
     pub(super) b: Vec<Row8>,
     pub(super) s: Vec<Row8>,
     pub(super) l: Vec<Row8>,
@@ -86,11 +97,12 @@ impl StageRows {
             self.soft[g] = Some((l1, 2.0 * l2 + 1e-12));
             self.nsc += 1;
         }
-        if nr == 0 || self.c.len() == np {
+        if nr == 0 || self.a.len() == np {
             return;
         }
-        self.c = vec![SMatrix::zeros(); np];
-        self.d = vec![SMatrix::zeros(); np];
+        self.a = vec![[[0.0; 15]; SLOTS]; np];
+        self.live = vec![[0; SLOTS]; np];
+        self.nlive = vec![0; np];
         for v in [
             &mut self.b,
             &mut self.s,
@@ -123,15 +135,51 @@ impl StageRows {
         self.ru = vec![Vec5::zeros(); np + 1];
     }
 
-    /// Load `C = ∂g/∂x_j`, `D = ∂g/∂τ`, `b = −g` of every stage.
+    /// Load `a_r = (∂g_r/∂x_j, ∂g_r/∂τ)`, `b = −g` of every stage, and
+    /// which of its slots are live.
     pub(super) fn load(&mut self, d: &QpData) {
         for (j, lin) in d.lin.iter().enumerate() {
-            self.c[j] = lin.contact.gx;
-            self.d[j] = lin.contact.gu;
+            let mut n = 0;
             for s in 0..SLOTS {
                 self.b[j][s] = -lin.contact.g[s];
+                let a = &mut self.a[j][s];
+                for k in 0..10 {
+                    a[k] = lin.contact.gx[(s, k)];
+                }
+                for k in 0..5 {
+                    a[10 + k] = lin.contact.gu[(s, k)];
+                }
+                if self.on[s] && a.iter().any(|v| *v != 0.0) {
+                    self.live[j][n] = s;
+                    n += 1;
+                }
             }
+            self.nlive[j] = n;
         }
+    }
+
+    /// The live slots of stage `j`.
+    #[inline]
+    fn live(&self, j: usize) -> &[usize] {
+        &self.live[j][..self.nlive[j]]
+    }
+
+    /// `a_r δ` of every live row of stage `j` (0 for the others).
+    #[inline]
+    fn products(&self, j: usize, dx: &Vec10, du: &Vec5) -> Row8 {
+        let mut v = [0.0; SLOTS];
+        for &s in self.live(j) {
+            let a = &self.a[j][s];
+            let (mut px, mut pu) = (0.0, 0.0);
+            for k in 0..10 {
+                px += a[k] * dx[k];
+            }
+            for k in 0..5 {
+                pu += a[10 + k] * du[k];
+            }
+            v[s] = px + pu;
+        }
+        v
     }
 
     /// Soft group of slot `s`, if its group is soft.
@@ -144,7 +192,7 @@ impl StageRows {
     /// Row residuals `a_r Δ − ξ_g − b_r` (≤ 0 when met) of stage `j`.
     #[inline]
     pub(super) fn rows(&self, j: usize, dx: &Vec10, du: &Vec5, with_xi: bool) -> Row8 {
-        let v = self.c[j] * dx + self.d[j] * du;
+        let v = self.products(j, dx, du);
         let mut r = [0.0; SLOTS];
         for s in (0..SLOTS).filter(|&s| self.on[s]) {
             r[s] = v[s] - self.b[j][s];
@@ -244,31 +292,40 @@ impl RiccatiQp {
         (mu, rmax)
     }
 
-    /// `W = diag(Σ) − Σ_g w_g w_gᵀ/D_g` of stage `j` and its Hessian blocks.
+    /// `W = diag(Σ) − Σ_g w_g w_gᵀ/D_g` of stage `j` and its Hessian blocks
+    /// `[C D]ᵀ W [C D]`, as rank-one terms over the live rows.
     pub(super) fn stage_rows_weights(&mut self) {
         let r = &mut self.rows;
         for j in 0..self.np {
-            let mut wm = Mat8::zeros();
             for s in (0..SLOTS).filter(|&s| r.on[s]) {
                 r.w[j][s] = r.l[j][s] / r.s[j][s];
-                wm[(s, s)] = r.w[j][s];
+            }
+            let mut h = [[0.0; 15]; 15];
+            let live = &r.live[j][..r.nlive[j]];
+            for &s in live {
+                rank_one(&mut h, &r.a[j][s], r.w[j][s]);
             }
             for g in 0..3 {
-                if let Some((_, h)) = r.soft[g] {
+                if let Some((_, hg)) = r.soft[g] {
                     r.w0[j][g] = r.l0[j][g] / r.s0[j][g];
-                    let mut wg = SMatrix::<f64, SLOTS, 1>::zeros();
+                    let mut dg = r.w0[j][g] + hg;
                     for s in (0..SLOTS).filter(|&s| r.on[s] && SLOT_INFO[s].0 == g) {
-                        wg[s] = r.w[j][s];
+                        dg += r.w[j][s];
                     }
-                    let dg = wg.sum() + r.w0[j][g] + h;
-                    wm -= wg * wg.transpose() / dg;
+                    let mut v = [0.0; 15];
+                    for &s in live.iter().filter(|&&s| SLOT_INFO[s].0 == g) {
+                        let w = r.w[j][s];
+                        for (vk, ak) in v.iter_mut().zip(&r.a[j][s]) {
+                            *vk += w * ak;
+                        }
+                    }
+                    rank_one(&mut h, &v, -1.0 / dg);
                 }
             }
-            let wc = wm * r.c[j];
-            let wd = wm * r.d[j];
-            r.hxx[j] = r.c[j].transpose() * wc;
-            r.hxu[j] = r.c[j].transpose() * wd;
-            r.huu[j] = r.d[j].transpose() * wd;
+            let sym = |p: usize, q: usize| if p <= q { h[p][q] } else { h[q][p] };
+            r.hxx[j] = Mat10::from_fn(sym);
+            r.hxu[j] = Mat10x5::from_fn(|p, q| h[p][10 + q]);
+            r.huu[j] = Mat5::from_fn(|p, q| sym(10 + p, 10 + q));
         }
     }
 
@@ -311,8 +368,16 @@ impl RiccatiQp {
                     }
                 }
             }
-            let gx = r.c[j].transpose() * vp;
-            let gu = r.d[j].transpose() * vp;
+            let (mut gx, mut gu) = (Vec10::zeros(), Vec5::zeros());
+            for &s in &r.live[j][..r.nlive[j]] {
+                let a = &r.a[j][s];
+                for k in 0..10 {
+                    gx[k] += a[k] * vp[s];
+                }
+                for k in 0..5 {
+                    gu[k] += a[10 + k] * vp[s];
+                }
+            }
             r.ru[j] = Vec5::zeros();
             if j < nc {
                 self.dir.rt[j] += gu;
@@ -332,7 +397,7 @@ impl RiccatiQp {
         let nc = self.nc;
         for j in 0..self.np {
             let du = self.dir.ddu[j.min(nc - 1)];
-            let ad = self.rows.c[j] * self.dir.ddx[j] + self.rows.d[j] * du;
+            let ad = self.rows.products(j, &self.dir.ddx[j], &du);
             let r = &mut self.rows;
             let mut dxi = [0.0; 3];
             for g in 0..3 {
@@ -453,6 +518,20 @@ impl RiccatiQp {
             }
         }
         f
+    }
+}
+
+/// `h += α v vᵀ` on the upper triangle.
+#[inline]
+fn rank_one(h: &mut [[f64; 15]; 15], v: &Grad, alpha: f64) {
+    for p in 0..15 {
+        let vp = alpha * v[p];
+        if vp == 0.0 {
+            continue;
+        }
+        for q in p..15 {
+            h[p][q] += vp * v[q];
+        }
     }
 }
 
