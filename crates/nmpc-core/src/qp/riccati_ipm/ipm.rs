@@ -281,7 +281,7 @@ impl RiccatiQp {
             self.warm_apply();
         }
         let mut dual_scale = 1.0f64;
-        let tol = s.qp_tol;
+        let tol = self.stopping_tolerance(s);
         let max_iter = s.qp_max_iter as usize;
         for it in 0..max_iter {
             self.iters = it + 1;
@@ -328,18 +328,6 @@ impl RiccatiQp {
             dual_scale *= 1.0 - alpha;
         }
         self.out_of_iterations::<SOFT>(tol, step)
-    }
-
-    /// The fraction `τ` of the largest step to the boundary taken: 0.995;
-    /// with contact rows `max(0.995, 1 − μ)` (IPOPT's rule), so that near the
-    /// solution the gap shrinks superlinearly instead of by 200× per
-    /// iteration (a fixed τ caps the rate at `1/(1 − τ)`).
-    fn fraction_to_boundary(&self, mu: f64) -> f64 {
-        if self.rows.nr > 0 {
-            0.995f64.max(1.0 - mu)
-        } else {
-            0.995
-        }
     }
 
     /// Barrier weights `Σ = λ/s` of every row (and, with soft groups, the

@@ -79,6 +79,7 @@
 
 mod factor;
 mod ipm;
+mod rules;
 mod soft;
 mod stage_rows;
 mod warm;
