@@ -49,8 +49,10 @@
 //!
 //! **With contact rows** (and only then, so the results without them are
 //! those of before) the interior point takes `max(0.995, 1 − μ)` of the step
-//! to the boundary (superlinear near the solution), and starts from the
-//! previous QP's slacks and multipliers when there are any (`warm.rs`).
+//! to the boundary (superlinear near the solution), stops in a real-time
+//! iteration at the SQP's own tolerances instead of `qp_tol` (`rules.rs`),
+//! and starts from the previous QP's slacks and multipliers when there are
+//! any (`warm.rs`).
 //!
 //! **Exact shortcut**: the equality-constrained QP (dynamics only) is solved
 //! first by one Riccati pass. If its solution satisfies every inequality it is
@@ -72,7 +74,8 @@
 //! The files: this one holds the solver's state ([`RiccatiQp`]: the QP data,
 //! the factorization, the interior-point iterate, the Newton step, the soft
 //! rows), loading the data and writing the step; `factor` is the Riccati
-//! recursion, `ipm` the shortcut and the interior point, `soft` the
+//! recursion, `ipm` the shortcut and the interior point, `rules` its step
+//! and stopping rules with contact rows, `soft` the
 //! elimination of the soft rows, `stage_rows` the contact rows, `warm`
 //! the warm start. nalgebra only: no file here imports
 //! clarabel or the clarabel subsolvers.

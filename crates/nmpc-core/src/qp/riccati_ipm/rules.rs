@@ -13,7 +13,7 @@
 //!   last iterations below them (its quadratic end-game, 1e-6 → 1e-9 and
 //!   below) change the step by less. Measured on the paper replay of the
 //!   `nmpc/riccati_rti_contact/20x10` bench: interior-point iterations per
-//!   tick 3.50 → 3.0x (see docs/contact-constraints.md, "Speed").
+//!   tick 3.50 → 3.22 (see docs/contact-constraints.md, "Speed").
 //!   The converged mode keeps `qp_tol` (its SQP test needs the exact
 //!   multipliers).
 
