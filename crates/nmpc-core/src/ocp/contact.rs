@@ -287,18 +287,19 @@ impl Ocp {
             *x
         };
         let f = contact_forces(&self.model, &mut ws.data, s.phase, &xs, u, jac)?;
-        self.contact_rows_of(j, &f, u, jac.then_some(&d), out);
+        self.contact_rows_of(j, &f, u, jac, s.impact_at_start.then_some(&d), out);
         Ok(())
     }
 
     /// The rows of stage `j` from its contact forces `f` at torque `u`;
-    /// with `d_impact` (the Jacobian of the stage's impact map, when it
-    /// starts with one, else ignored) also their gradients.
+    /// with `jac` also their gradients, chained with `d_impact`, the
+    /// Jacobian of the stage's impact map when it starts with one.
     pub(super) fn contact_rows_of(
         &self,
         j: usize,
         f: &ContactForces,
         u: &Vec5,
+        jac: bool,
         d_impact: Option<&Mat10>,
         out: &mut ContactLinearization,
     ) {
@@ -308,10 +309,10 @@ impl Ocp {
         for r in 0..SLOTS {
             out.g[r] = c0[r] + (0..5).map(|i| k[r][i] * v[i]).sum::<f64>();
         }
-        if let Some(d) = d_impact {
+        if jac {
             let km = SMatrix::<f64, SLOTS, 4>::from_fn(|r, i| k[r][i]);
             let mut gx = km * f.d_x;
-            if s.impact_at_start {
+            if let Some(d) = d_impact {
                 gx *= d;
             }
             out.gx = gx;

@@ -84,23 +84,25 @@ impl Ocp {
         out: &mut StageLinearization,
     ) -> Result<(), DynamicsError> {
         let s = &self.stages[j];
-        let mut d = Mat10::zeros();
+        let mut d = None;
         let xs = if s.impact_at_start {
-            impact_switch(&self.model, &mut ws.data, x, Some(&mut d))?
+            let mut m = Mat10::zeros();
+            let xs = impact_switch(&self.model, &mut ws.data, x, Some(&mut m))?;
+            d = Some(m);
+            xs
         } else {
             *x
         };
         let contact = &mut out.contact;
         let mut rows = |data: &BipedData, acc: &Vec5| {
             let f = contact_forces_at(&self.model, data, s.phase, &xs, acc, true);
-            self.contact_rows_of(j, &f, u, Some(&d), contact);
+            self.contact_rows_of(j, &f, u, true, d.as_ref(), contact);
         };
         let tap: Option<FirstEvaluation<'_>> = if self.has_contact() {
             Some(&mut rows)
         } else {
             None
         };
-        let mut a = Mat10::zeros();
         out.x_next = integrate_tapped(
             &self.model,
             ws,
@@ -109,10 +111,12 @@ impl Ocp {
             &xs,
             u,
             self.dt,
-            Some((&mut a, &mut out.b)),
+            Some((&mut out.a, &mut out.b)),
             tap,
         )?;
-        out.a = if s.impact_at_start { a * d } else { a };
+        if let Some(d) = &d {
+            out.a *= d;
+        }
         Ok(())
     }
 
