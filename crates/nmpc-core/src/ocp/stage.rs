@@ -70,7 +70,7 @@ impl Ocp {
     /// when the problem has contact groups. The rows are functions of the
     /// model at the stage's start, which the integrator's first evaluation
     /// computes (with the derivatives): they are taken from it
-    /// ([`integrate_tapped`]), the same values as [`Ocp::contact_rows`]
+    /// (`prediction::integrate_tapped`), the same values as [`Ocp::contact_rows`]
     /// without a model evaluation of their own.
     ///
     /// # Errors
