@@ -137,6 +137,30 @@ impl QpLayout {
     pub fn xi_rows(&self) -> usize {
         20 * self.np + 10 * self.nc
     }
+
+    /// The row of the same constraint one stage later (the last stage's,
+    /// node's or input's own row for the last one): where the next tick's row
+    /// `r` was in this tick's QP after the controller's shift by one control
+    /// interval. Dynamics rows map to themselves.
+    pub fn shifted_row(&self, r: usize) -> usize {
+        // (first row of the block, rows per stage, stages in the block)
+        let blocks = [
+            (self.q_upper(), 5, self.np),
+            (self.q_lower(), 5, self.np),
+            (self.tau_upper(), 5, self.nc),
+            (self.tau_lower(), 5, self.nc),
+            (self.xi_rows(), self.ns, self.np),
+            (self.contact_rows(), self.nr, self.np),
+            (self.xi_c_rows(), self.nsc, self.np),
+        ];
+        for (first, per, stages) in blocks {
+            if per > 0 && r >= first && r < first + per * stages {
+                let (j, k) = ((r - first) / per, (r - first) % per);
+                return first + per * (j + 1).min(stages - 1) + k;
+            }
+        }
+        r
+    }
 }
 
 #[cfg(test)]
@@ -164,5 +188,43 @@ mod tests {
         assert_eq!(l.m(), l.xi_c_rows() + 7);
         assert_eq!(l.xi_c_col(), l.xi_col() + 2 * 7);
         assert_eq!(l.n(), l.xi_c_col() + 7);
+    }
+
+    #[test]
+    fn a_shifted_row_is_the_same_constraint_one_stage_later() {
+        let l = QpLayout {
+            np: 7,
+            nc: 3,
+            ns: 2,
+            nr: 4,
+            nsc: 1,
+        };
+        // q upper, node 2, limit 3 -> node 3; the last node stays
+        assert_eq!(
+            l.shifted_row(l.q_upper() + 5 * 2 + 3),
+            l.q_upper() + 5 * 3 + 3
+        );
+        assert_eq!(
+            l.shifted_row(l.q_lower() + 5 * 6 + 1),
+            l.q_lower() + 5 * 6 + 1
+        );
+        // torque rows shift by one input, the last repeated
+        assert_eq!(l.shifted_row(l.tau_lower() + 4), l.tau_lower() + 5 + 4);
+        assert_eq!(l.shifted_row(l.tau_upper() + 5 * 2), l.tau_upper() + 5 * 2);
+        // slack, contact and contact-slack rows by one stage
+        assert_eq!(l.shifted_row(l.xi_rows() + 1), l.xi_rows() + 2 + 1);
+        assert_eq!(
+            l.shifted_row(l.contact_rows() + 4 * 5 + 2),
+            l.contact_rows() + 4 * 6 + 2
+        );
+        assert_eq!(l.shifted_row(l.xi_c_rows() + 6), l.xi_c_rows() + 6);
+        assert_eq!(l.shifted_row(l.xi_c_rows()), l.xi_c_rows() + 1);
+        // dynamics rows are not shifted
+        assert_eq!(l.shifted_row(13), 13);
+        // every shifted row is a row of the same block
+        for r in l.dyn_rows()..l.m() {
+            let s = l.shifted_row(r);
+            assert!(s >= r && s < l.m(), "{r} -> {s}");
+        }
     }
 }
