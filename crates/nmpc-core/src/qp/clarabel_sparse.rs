@@ -24,9 +24,13 @@
 //!
 //! With soft groups the equality QP also pins `ξ = 0` by equality rows; a
 //! step that meets every inequality then has the multipliers `l1` on
-//! `ξ ≥ 0` (stationarity in ξ).
+//! `ξ ≥ 0` (stationarity in ξ). With contact rows a QP whose dynamics-only
+//! step violates a row, or whose predecessor had active rows, is solved by
+//! guessed active sets first ([`super::clarabel_active`]), the interior
+//! point only when they fail.
 
 use super::clarabel::{clarabel_outcome, run_clarabel};
+use super::clarabel_active::ActiveSet;
 use super::layout::R_ENTRIES;
 use super::{QpData, QpLayout, QpOutcome, QpStep, QpSubsolver};
 use crate::ocp::contact::{SLOTS, SLOT_INFO};
@@ -75,6 +79,8 @@ struct MsQp {
     b_eq: Vec<f64>,
     /// clarabel solver of the equality-constrained QP.
     eq_solver: Option<DefaultSolver<f64>>,
+    /// The active-set shortcut (used with contact rows only).
+    active: ActiveSet,
 }
 
 /// Hessian regularization of the contact slacks (see `fill_p`).
@@ -108,6 +114,7 @@ impl MsQp {
             a_eq_src: Vec::new(),
             b_eq: vec![0.0; me + ns * np],
             eq_solver: None,
+            active: ActiveSet::default(),
         };
         qp.fill_p(ocp, reg);
         qp
@@ -386,23 +393,22 @@ impl MsQp {
         s: &SqpSettings,
         rows: &mut Vec<f64>,
         step: &mut QpStep,
-    ) -> (bool, usize) {
+    ) -> (bool, usize, bool) {
         self.fill_eq();
         match self.solve_eq(s) {
             Ok(it) => {
                 let sol = &self.eq_solver.as_ref().expect("solver").solution;
                 // only a fully solved QP (not clarabel's AlmostSolved)
-                let ok = sol.status == SolverStatus::Solved
-                    && clarabel_outcome(sol).is_ok()
-                    && self.inequalities_hold(&sol.x, rows);
+                let solved = sol.status == SolverStatus::Solved && clarabel_outcome(sol).is_ok();
+                let ok = solved && self.inequalities_hold(&sol.x, rows);
                 if ok {
                     self.write_equality_step(ocp, &sol.x, &sol.z, step);
                 }
-                (ok, it as usize)
+                (ok, it as usize, solved)
             }
             Err(_) => {
                 self.eq_solver = None;
-                (false, 0)
+                (false, 0, false)
             }
         }
     }
@@ -535,11 +541,29 @@ impl QpSubsolver for ClarabelQp {
         qp.fill_vectors(ocp, (d.u, d.x, d.gaps), d.lin);
         qp.fill_a(ocp, d.lin);
         self.iters = 0;
+        let contact = qp.layout.nr > 0;
         if s.qp_equality_shortcut {
-            let (done, it) = qp.try_equality_step(ocp, s, &mut self.rows, step);
-            self.iters = it;
-            if done {
-                return QpOutcome::Solved;
+            // with contact rows: the kept active set first, if it has rows
+            let kept = contact && qp.active.guess_kept(&qp.layout, &qp.a, d.u);
+            let mut rows = None;
+            if !kept {
+                let (done, it, solved) = qp.try_equality_step(ocp, s, &mut self.rows, step);
+                self.iters = it;
+                if done {
+                    qp.active.forget();
+                    return QpOutcome::Solved;
+                }
+                rows = solved.then_some(&self.rows[..]);
+            }
+            if contact && (kept || rows.is_some()) {
+                let (l, data) = (qp.layout, (&qp.p, &qp.q, &qp.a, &qp.b));
+                let (done, it) = qp.active.try_solve(data, &l, (d.u, s), rows);
+                self.iters += it;
+                if done {
+                    write_step(ocp, &qp.active.solution().x, step);
+                    qp.active.multipliers(&l, &mut step.y);
+                    return QpOutcome::Solved;
+                }
             }
         }
         let it = match qp.solve(s) {
@@ -555,6 +579,9 @@ impl QpSubsolver for ClarabelQp {
         write_step(ocp, &sol.x, step);
         step.y.clear();
         step.y.extend_from_slice(&sol.z);
+        if contact {
+            qp.active.keep_ipm(sol, d.u, &qp.layout);
+        }
         outcome
     }
 
@@ -566,6 +593,7 @@ impl QpSubsolver for ClarabelQp {
         if let Some(q) = &mut self.qp {
             q.solver = None;
             q.eq_solver = None;
+            q.active.reset();
         }
     }
 }

@@ -25,6 +25,7 @@
 //! `riccati_ipm` imports neither clarabel nor them.
 
 pub mod clarabel;
+mod clarabel_active;
 pub mod clarabel_condensed;
 pub mod clarabel_sparse;
 pub mod layout;
