@@ -26,7 +26,7 @@
 //! step that meets every inequality then has the multipliers `l1` on
 //! `ξ ≥ 0` (stationarity in ξ). With contact rows a QP whose dynamics-only
 //! step violates a row, or whose predecessor had active rows, is solved by
-//! guessed active sets first ([`super::clarabel_active`]), the interior
+//! guessed active sets first (`qp/clarabel_active.rs`), the interior
 //! point only when they fail.
 
 use super::clarabel::{clarabel_outcome, run_clarabel};
