@@ -21,10 +21,12 @@
 //! iteration) or shifted by one stage (the next tick, after the
 //! controller's shift), whichever alignment's torques `u + Δτ` are nearer
 //! the new QP's torques (the rule of the Riccati warm start) — or, without
-//! one, the rows the dynamics-only step of the equality shortcut violated.
-//! A wrong guess is corrected by primal-dual active-set rounds (add the
-//! violated rows, drop the rows with a negative multiplier) up to
-//! [`ROUNDS`] times; then the interior point solves the QP as before and its
+//! one, the farthest row the dynamics-only step of the equality shortcut
+//! violated. A wrong guess is corrected by primal-dual active-set rounds
+//! (add the farthest violated row, drop the rows with a negative
+//! multiplier), an equality QP each, up to [`ROUNDS`] of them; when that
+//! fails (a round's guess inconsistent or dependent, a violated limit row,
+//! the rounds spent) the interior point solves the QP as before and its
 //! active set (rows whose multiplier exceeds their slack) is kept. Every
 //! slack column keeps either its `ξ ≥ 0` row or one of its rows in `𝒜` (a
 //! free slack with a linear cost would be unbounded).
@@ -85,8 +87,6 @@ pub(super) struct ActiveSet {
     /// The violated rows of the last equality QP, as (distance to the
     /// row's hyperplane, row), farthest first.
     cand: Vec<(f64, usize)>,
-    /// The guess before the last rows were added.
-    prev: Vec<bool>,
     /// `‖a_i‖₂` of every inequality row (scratch).
     norms: Vec<f64>,
 }
@@ -215,10 +215,9 @@ impl ActiveSet {
         self.add_farthest(l) && self.has_rows(l)
     }
 
-    /// Keep the guess as `prev`, then add the [`MAX_ADD`] farthest
-    /// candidates to it; false if one of them is a limit row.
+    /// Add the [`MAX_ADD`] farthest candidates to the guess; false if one
+    /// of them is a limit row.
     fn add_farthest(&mut self, l: &QpLayout) -> bool {
-        self.prev.clone_from(&self.on);
         self.cand.sort_by(|x, y| y.0.total_cmp(&x.0));
         for &(_, i) in self.cand.iter().take(MAX_ADD) {
             if i < skipped(l) {
@@ -264,14 +263,6 @@ impl ActiveSet {
             let (solved, it) = self.solve_equality((p, q, a, b), l, s);
             iters += it;
             if !solved {
-                // the rows just added made the guess inconsistent: back to the
-                // guess before them, with only the farthest violated one
-                if self.cand.len() > 1 && MAX_ADD > 1 {
-                    self.on.clone_from(&self.prev);
-                    self.on[self.cand[0].1] = true;
-                    self.cand.clear();
-                    continue;
-                }
                 return (false, iters);
             }
             match self.correct(a, b, l, s.qp_tol) {
