@@ -458,6 +458,30 @@ fn report_iterations(rec: &Recording, settings: &NmpcSettings, name: &str) {
     );
 }
 
+/// Print the iterations of one untimed replay ([`report_iterations`]), then
+/// time `nmpc/<id>/20x10`: one `control` call per recorded tick.
+fn bench_replay(
+    group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    rec: &Recording,
+    settings: NmpcSettings,
+    prepare: bool,
+    id: &str,
+) {
+    report_iterations(rec, &settings, id);
+    let mut replay = Replay::with_settings(rec, settings, prepare);
+    group.bench_function(BenchmarkId::new(id, "20x10"), |bch| {
+        bch.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                let (out, dt) = replay.tick();
+                total += dt;
+                black_box(out);
+            }
+            total
+        })
+    });
+}
+
 /// Issue #16: every contact group on (soft, as in
 /// `scenarios/flat-foot-contact.ron`: f_min 20 N, μ_c 0.6, CoP in
 /// [−0.05, 0.12] m — the flat-foot sole, so rows are active on some of the
@@ -487,22 +511,7 @@ fn bench_contact(c: &mut Criterion) {
         let mut settings = rec.settings.clone();
         settings.solver = b.clone();
         settings.contact = contact;
-        report_iterations(&rec, &settings, &format!("{name}_contact"));
-        let mut replay = Replay::with_settings(&rec, settings, prep);
-        group.bench_function(
-            BenchmarkId::new(format!("{name}_contact"), "20x10"),
-            |bch| {
-                bch.iter_custom(|iters| {
-                    let mut total = Duration::ZERO;
-                    for _ in 0..iters {
-                        let (out, dt) = replay.tick();
-                        total += dt;
-                        black_box(out);
-                    }
-                    total
-                })
-            },
-        );
+        bench_replay(&mut group, &rec, settings, prep, &format!("{name}_contact"));
     }
     group.finish();
 }
@@ -547,21 +556,12 @@ fn bench_contact_walk(c: &mut Criterion) {
     ] {
         let mut settings = rec.settings.clone();
         settings.solver = b;
-        report_iterations(&rec, &settings, &format!("{name}_contact_walk"));
-        let mut replay = Replay::with_settings(&rec, settings, false);
-        group.bench_function(
-            BenchmarkId::new(format!("{name}_contact_walk"), "20x10"),
-            |bch| {
-                bch.iter_custom(|iters| {
-                    let mut total = Duration::ZERO;
-                    for _ in 0..iters {
-                        let (out, dt) = replay.tick();
-                        total += dt;
-                        black_box(out);
-                    }
-                    total
-                })
-            },
+        bench_replay(
+            &mut group,
+            &rec,
+            settings,
+            false,
+            &format!("{name}_contact_walk"),
         );
     }
     group.finish();
