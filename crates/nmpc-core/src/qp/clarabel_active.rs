@@ -20,7 +20,8 @@
 //! The guess `𝒜`: the active set of the previous QP — as it is (the next SQP
 //! iteration) or shifted by one stage (the next tick, after the
 //! controller's shift), whichever alignment's torques `u + Δτ` are nearer
-//! the new QP's torques (the rule of the Riccati warm start) — or, without
+//! the new QP's torques ([`super::nearer_alignment`], the rule of the
+//! Riccati warm start) — or, without
 //! one, the farthest row the dynamics-only step of the equality shortcut
 //! violated. A wrong guess is corrected by primal-dual active-set rounds
 //! (add the farthest violated row, drop the rows with a negative
@@ -87,7 +88,7 @@ pub(super) struct ActiveSet {
     /// The violated rows of the last equality QP, as (distance to the
     /// row's hyperplane, row), farthest first.
     cand: Vec<(f64, usize)>,
-    /// `‖a_i‖₂` of every inequality row (scratch).
+    /// `‖a_i‖₂` of every inequality row of the QP being solved.
     norms: Vec<f64>,
 }
 
@@ -170,15 +171,9 @@ impl ActiveSet {
             return false;
         }
         self.ensure_slacks(l, a);
-        let nc = u.len();
-        let dist = |shift: usize| -> f64 {
-            (0..nc)
-                .map(|i| (u[i] - self.u_next[(i + shift).min(nc - 1)]).norm_squared())
-                .sum()
-        };
         let me = l.dyn_rows();
         self.on.resize(l.m() - me, false);
-        if dist(0) <= dist(1) {
+        if super::nearer_alignment(u, &self.u_next) == 0 {
             self.on.copy_from_slice(&self.kept);
         } else {
             for i in 0..self.on.len() {
@@ -205,7 +200,6 @@ impl ActiveSet {
         let me = l.dyn_rows();
         self.on.clear();
         self.on.extend((0..rows.len()).map(|i| is_pin(l, me, i)));
-        row_norms(a, me, &mut self.norms);
         self.cand.clear();
         for (i, (v, b)) in rows.iter().zip(b_ineq).enumerate() {
             if v > b {
@@ -239,6 +233,8 @@ impl ActiveSet {
         rows: Option<&[f64]>,
     ) -> (bool, usize) {
         let me = l.dyn_rows();
+        // the rows' norms, once per QP (its `a` is fixed over the rounds)
+        row_norms(a, me, &mut self.norms);
         if let Some(r) = rows {
             if !self.guess_violated(l, a, r, &b[me..]) {
                 return (false, 0);
@@ -372,7 +368,6 @@ impl ActiveSet {
                 }
             }
         }
-        row_norms(a, me, &mut self.norms);
         let ymax = sol.z[me..].iter().fold(1.0f64, |m, v| m.max(v.abs()));
         let mut changed = false;
         self.cand.clear();

@@ -121,3 +121,20 @@ pub enum QpOutcome {
     /// Numerical failure.
     Failed(String),
 }
+
+/// How a QP with torques `u` continues a kept solution whose next torques
+/// (`u + Δτ`) are `u_next`: 0 if it is the next SQP iteration of the same
+/// problem (equal after a full step, near after a shorter one), 1 if it is
+/// the next tick, which the controller shifted by one control interval (the
+/// last input repeated) — whichever alignment's torques are nearer, by the
+/// largest entry. The warm starts of both subsolvers with contact rows use
+/// it (`riccati_ipm/warm.rs`, `clarabel_active.rs`).
+pub(crate) fn nearer_alignment(u: &[Vec5], u_next: &[Vec5]) -> usize {
+    let n = u.len().min(u_next.len());
+    let dist = |sh: usize| {
+        (0..n).fold(0.0f64, |m, i| {
+            m.max((u[i] - u_next[(i + sh).min(n - 1)]).amax())
+        })
+    };
+    usize::from(dist(0) > dist(1))
+}

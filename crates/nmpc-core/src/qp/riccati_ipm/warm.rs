@@ -101,15 +101,7 @@ impl RiccatiQp {
         if !w.valid || w.u_next.len() != d.u.len() || d.u.is_empty() {
             return;
         }
-        // the alignment whose torques are nearer: 0 after an SQP step (equal
-        // after a full one), 1 after the controller's shift (equal then)
-        let n = d.u.len();
-        let dist = |sh: usize| {
-            (0..n).fold(0.0f64, |m, i| {
-                m.max((d.u[i] - w.u_next[(i + sh).min(n - 1)]).amax())
-            })
-        };
-        w.shift = Some(if dist(0) <= dist(1) { 0 } else { 1 });
+        w.shift = Some(crate::qp::nearer_alignment(d.u, &w.u_next));
     }
 
     /// Keep the interior point's solution for the next QP (contact rows only).
