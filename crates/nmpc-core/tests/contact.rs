@@ -584,3 +584,104 @@ fn a_warm_started_riccati_solve_reaches_the_cold_optimum() {
         assert!(du <= 1e-6, "{soft:?}: torques differ by {du:e} N m");
     }
 }
+
+// The `sqp` backend's active-set shortcut with contact rows
+// (`qp/clarabel_active.rs`): on instances with active contact rows it
+// reaches the optimum of the interior point alone (`qp_equality_shortcut:
+// false`) with far fewer interior-point iterations, and a warm solve from
+// the optimum needs none.
+
+fn active_set_settings(shortcut: bool) -> SqpSettings {
+    SqpSettings {
+        tol_primal: 1e-8,
+        tol_dual: 1e-7,
+        tol_compl: 1e-7,
+        max_iter: 60,
+        qp_equality_shortcut: shortcut,
+        ..SqpSettings::default()
+    }
+}
+
+fn solve_sqp(s: SqpSettings, ocp: &Ocp, it: &mut Iterate) -> SolveReport {
+    let mut backend = BackendSettings::Sqp(s).build().expect("backend builds");
+    backend.solve(ocp, it).expect("solve")
+}
+
+/// Every contact group on (`soft`), the sole cut as in [`short_foot`], so
+/// that rows are active.
+fn sole_cut_every_group(name: &str, soft: Softness) -> Ocp {
+    let (mut o, _) = short_foot(name, soft);
+    o.contact.normal = Some(NormalForceGroup { f_min: 20.0, soft });
+    o.contact.friction = Some(FrictionGroup { mu: 0.6, soft });
+    o
+}
+
+#[test]
+fn the_active_set_shortcut_reaches_the_interior_points_optimum_with_fewer_iterations() {
+    let soft = Softness::Soft { l1: 100.0, l2: 0.0 };
+    let cases = [
+        ("tick_0500_ssp_mid", Softness::Hard),
+        ("tick_0500_ssp_mid", soft),
+        ("tick_1108_dsp_liftoff_in_horizon", soft),
+        ("tick_0900_touchdown_in_horizon", soft),
+    ];
+    for (name, g) in cases {
+        let ocp = sole_cut_every_group(name, g);
+        let (mut it_a, mut it_i) = (Iterate::default(), Iterate::default());
+        let ra = solve_sqp(active_set_settings(true), &ocp, &mut it_a);
+        let ri = solve_sqp(active_set_settings(false), &ocp, &mut it_i);
+        assert_eq!(ra.status, SolveStatus::Converged, "{name} {g:?}: shortcut");
+        assert_eq!(ri.status, SolveStatus::Converged, "{name} {g:?}: ipm");
+        // the rows are active: the free optimum costs less
+        let mut free = ocp.clone();
+        free.contact = ContactConstraints::default();
+        let rf = solve_sqp(active_set_settings(true), &free, &mut Iterate::default());
+        assert!(
+            ra.cost > rf.cost * (1.0 + 1e-6),
+            "{name} {g:?}: no active row"
+        );
+        let rel = (ra.cost - ri.cost).abs() / ri.cost.abs();
+        assert!(
+            rel <= 1e-8,
+            "{name} {g:?}: cost {} vs {} ({rel:e})",
+            ra.cost,
+            ri.cost
+        );
+        let du = it_a
+            .u
+            .iter()
+            .zip(&it_i.u)
+            .map(|(a, b)| (a - b).amax())
+            .fold(0.0f64, f64::max);
+        assert!(du <= 1e-5, "{name} {g:?}: torques differ by {du:e} N m");
+        assert!(
+            2 * ra.qp_iterations < ri.qp_iterations,
+            "{name} {g:?}: {} interior-point iterations with the shortcut, {} without",
+            ra.qp_iterations,
+            ri.qp_iterations
+        );
+    }
+}
+
+#[test]
+fn a_warm_solve_from_the_optimum_keeps_its_active_set() {
+    let ocp = sole_cut_every_group("tick_0500_ssp_mid", Softness::Soft { l1: 100.0, l2: 0.0 });
+    let mut backend = BackendSettings::Sqp(active_set_settings(true))
+        .build()
+        .unwrap();
+    let mut it = Iterate::default();
+    let r1 = backend.solve(&ocp, &mut it).unwrap();
+    assert_eq!(r1.status, SolveStatus::Converged);
+    let u1 = it.u.clone();
+    // the same problem again from its solution: the kept active set solves
+    // every QP, no interior point
+    let r2 = backend.solve(&ocp, &mut it).unwrap();
+    assert_eq!(r2.status, SolveStatus::Converged);
+    assert_eq!(r2.qp_iterations, 0, "{r2:?}");
+    let du =
+        it.u.iter()
+            .zip(&u1)
+            .map(|(a, b)| (a - b).amax())
+            .fold(0.0f64, f64::max);
+    assert!(du <= 1e-6, "{du:e}");
+}
