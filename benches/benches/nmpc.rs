@@ -355,15 +355,7 @@ fn bench_ticks(c: &mut Criterion) {
             group.sample_size(if name == "slsqp" && np >= 40 { 10 } else { 20 });
             let mut replay = Replay::new(&rec, (np, nc), &b, prep);
             group.bench_function(BenchmarkId::new(name, format!("{np}x{nc}")), |bch| {
-                bch.iter_custom(|iters| {
-                    let mut total = Duration::ZERO;
-                    for _ in 0..iters {
-                        let (out, dt) = replay.tick();
-                        total += dt;
-                        black_box(out);
-                    }
-                    total
-                })
+                bch.iter_custom(|iters| timed_ticks(&mut replay, iters))
             });
         }
     }
@@ -458,6 +450,17 @@ fn report_iterations(rec: &Recording, settings: &NmpcSettings, name: &str) {
     );
 }
 
+/// The time of the next `iters` ticks of `replay` (`control` calls only).
+fn timed_ticks(replay: &mut Replay, iters: u64) -> Duration {
+    let mut total = Duration::ZERO;
+    for _ in 0..iters {
+        let (out, dt) = replay.tick();
+        total += dt;
+        black_box(out);
+    }
+    total
+}
+
 /// Print the iterations of one untimed replay ([`report_iterations`]), then
 /// time `nmpc/<id>/20x10`: one `control` call per recorded tick.
 fn bench_replay(
@@ -470,15 +473,7 @@ fn bench_replay(
     report_iterations(rec, &settings, id);
     let mut replay = Replay::with_settings(rec, settings, prepare);
     group.bench_function(BenchmarkId::new(id, "20x10"), |bch| {
-        bch.iter_custom(|iters| {
-            let mut total = Duration::ZERO;
-            for _ in 0..iters {
-                let (out, dt) = replay.tick();
-                total += dt;
-                black_box(out);
-            }
-            total
-        })
+        bch.iter_custom(|iters| timed_ticks(&mut replay, iters))
     });
 }
 
