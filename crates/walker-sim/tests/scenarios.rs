@@ -493,3 +493,13 @@ fn nan_weight_is_rejected() {
         &["`controller`", "`weights.w2`", "finite"],
     );
 }
+
+/// `NmpcSettings::paper`, the problem the crates' tests build, is the
+/// controller of scenarios/paper.ron but for its backend.
+#[test]
+fn nmpc_settings_paper_is_the_paper_scenarios_problem() {
+    let sc = Scenario::from_ron(PAPER, "scenarios/paper.ron").unwrap();
+    let c = &sc.controller;
+    let built = nmpc_core::NmpcSettings::paper(c.horizon.np, c.horizon.nc, c.solver.clone());
+    assert_eq!(&built, c);
+}

@@ -4,38 +4,21 @@
 use biped_control::{LawSettings, Measurement};
 use biped_model::{BipedModel, ModelParams};
 use ndo::ObserverSettings;
-use nmpc_core::{
-    BackendSettings, HorizonSettings, IntegratorMethod, IntegratorSettings, Limits, NmpcSettings,
-    SqpMode, SqpSettings, TorqueReference, WeightMatrix, Weights,
-};
+use nmpc_core::{BackendSettings, NmpcSettings, SqpMode, SqpSettings};
 use traj_gen::{project_dsp_velocity, GaitParams, InitialState, Reference};
 
 /// The paper's weights and limits at Np = 10, Nc = 5, the Riccati backend
 /// in `mode`, the paper observer (c = 200), feedback on or off.
 pub fn law_settings(feedback: bool, mode: SqpMode) -> LawSettings {
     LawSettings {
-        nmpc: NmpcSettings {
-            horizon: HorizonSettings {
-                np: 10,
-                nc: 5,
-                dt: 0.01,
-            },
-            integrator: IntegratorSettings {
-                method: IntegratorMethod::Rk4,
-                substeps: 1,
-            },
-            weights: Weights {
-                w1: WeightMatrix::Diagonal([1e-3; 5]),
-                w2: WeightMatrix::Diagonal([100.0; 5]),
-            },
-            torque_reference: TorqueReference::InverseDynamics,
-            limits: Limits::spec_defaults(),
-            solver: BackendSettings::Riccati(SqpSettings {
+        nmpc: NmpcSettings::paper(
+            10,
+            5,
+            BackendSettings::Riccati(SqpSettings {
                 mode,
                 ..SqpSettings::default()
             }),
-            contact: Default::default(),
-        },
+        ),
         observer: ObserverSettings::paper(200.0),
         observer_feedback: feedback,
         control_period: 0.01,

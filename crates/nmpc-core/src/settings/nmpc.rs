@@ -6,7 +6,8 @@
 
 use super::contact::ContactConstraints;
 use super::problem::{
-    invalid, HorizonSettings, IntegratorSettings, Limits, SettingsError, TorqueReference, Weights,
+    invalid, HorizonSettings, IntegratorMethod, IntegratorSettings, Limits, SettingsError,
+    TorqueReference, WeightMatrix, Weights,
 };
 use crate::build::BackendSettings;
 use crate::ocp::{Ocp, StageSpec};
@@ -38,6 +39,30 @@ pub struct NmpcSettings {
 }
 
 impl NmpcSettings {
+    /// The problem of `scenarios/paper.ron` at horizon `(np, nc)` with
+    /// backend `solver`: 10 ms prediction steps integrated by one RK4 step
+    /// each, the weights of spec Section 11's studies (`W1 = 1e-3 I`,
+    /// `W2 = 100 I`), the inverse dynamics of the reference as `τ_ref` (the
+    /// recommended default), the limits of spec Section 16 and no contact
+    /// rows.
+    pub fn paper(np: usize, nc: usize, solver: BackendSettings) -> Self {
+        NmpcSettings {
+            horizon: HorizonSettings { np, nc, dt: 0.01 },
+            integrator: IntegratorSettings {
+                method: IntegratorMethod::Rk4,
+                substeps: 1,
+            },
+            weights: Weights {
+                w1: WeightMatrix::Diagonal([1e-3; 5]),
+                w2: WeightMatrix::Diagonal([100.0; 5]),
+            },
+            torque_reference: TorqueReference::InverseDynamics,
+            limits: Limits::spec_defaults(),
+            solver,
+            contact: ContactConstraints::default(),
+        }
+    }
+
     /// Validate every field.
     ///
     /// # Errors

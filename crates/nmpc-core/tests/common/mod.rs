@@ -11,22 +11,9 @@ pub fn model() -> BipedModel {
     BipedModel::new(ModelParams::default()).unwrap()
 }
 
+/// The paper's problem (`NmpcSettings::paper`) at `(np, nc)` with `solver`.
 pub fn settings(np: usize, nc: usize, solver: BackendSettings) -> NmpcSettings {
-    NmpcSettings {
-        horizon: HorizonSettings { np, nc, dt: 0.01 },
-        integrator: IntegratorSettings {
-            method: IntegratorMethod::Rk4,
-            substeps: 1,
-        },
-        weights: Weights {
-            w1: WeightMatrix::Diagonal([1e-3; 5]),
-            w2: WeightMatrix::Diagonal([100.0; 5]),
-        },
-        torque_reference: TorqueReference::InverseDynamics,
-        limits: Limits::spec_defaults(),
-        solver,
-        contact: ContactConstraints::default(),
-    }
+    NmpcSettings::paper(np, nc, solver)
 }
 
 pub fn sqp_converged() -> SqpSettings {
