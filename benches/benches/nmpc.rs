@@ -520,6 +520,13 @@ fn bench_contact(c: &mut Criterion) {
 /// replayed paper states need a centre of pressure beyond the sole, the
 /// states here are those of a controller that plans with the rows.
 /// `nmpc/<backend>_contact_walk/20x10`; iterations are printed first.
+///
+/// The same ticks with the rows off, `nmpc/<backend>_walk/20x10`, are the
+/// denominator of this instance's cost ratio: the budget is a ratio
+/// to the tick without contact rows (0.3 ms against 0.14 ms for
+/// `riccati_rti`, 3 ms against 0.97 ms for `sqp_converged`, both measured on
+/// the machine of docs/benchmarks.md's first tables), so both sides of it
+/// must come from one run on the same states.
 fn bench_contact_walk(c: &mut Criterion) {
     let rec = record_from(
         include_str!("../../scenarios/long-sole-push-contact.ron"),
@@ -554,10 +561,12 @@ fn bench_contact_walk(c: &mut Criterion) {
         bench_replay(
             &mut group,
             &rec,
-            settings,
+            settings.clone(),
             false,
             &format!("{name}_contact_walk"),
         );
+        settings.contact = Default::default();
+        bench_replay(&mut group, &rec, settings, false, &format!("{name}_walk"));
     }
     group.finish();
 }
