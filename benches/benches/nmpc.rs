@@ -55,86 +55,21 @@
 //! distribution, and the relative cost difference to `sqp_converged` (costs
 //! of the torques by a fresh rollout: the "same cost" check of sqp vs slsqp).
 
-use biped_model::{BipedModel, Phase};
+use benches::{
+    contact_backends, paper_contact_groups, percentile, record, record_walk, Recording, Replay,
+    TICKS,
+};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode};
-use nmpc_core::prediction::{join, PredictionWorkspace};
+use nmpc_core::prediction::PredictionWorkspace;
 use nmpc_core::{
-    BackendSettings, Iterate, NmpcController, NmpcSettings, Ocp, Preparation, SqpMode, SqpSettings,
-    StageLinearization, TickInput, Vec10,
+    BackendSettings, Iterate, NmpcSettings, Ocp, SqpMode, SqpSettings, StageLinearization, Vec10,
 };
 use std::hint::black_box;
-use std::time::{Duration, Instant};
-use traj_gen::Reference;
-use walker_sim::{ReferenceAdapter, RunOptions, Scenario, Simulation};
+use std::time::Duration;
 
-const PAPER: &str = include_str!("../../scenarios/paper.ron");
-/// First timed tick [s] (tick 0, the primer, is one control period earlier).
-const T_START: f64 = 0.3;
-/// Timed ticks per sequence (plus one priming tick).
-const TICKS: usize = 100;
 /// Horizons of every backend; the `riccati` variants also run the two
 /// without move blocking, (10, 10) and (20, 20).
 const HORIZONS: [(usize, usize); 5] = [(10, 5), (10, 10), (20, 10), (20, 20), (40, 20)];
-
-/// The inputs of one control tick.
-struct Tick {
-    t: f64,
-    step: usize,
-    phase: Phase,
-    x0: Vec10,
-    reference: Reference,
-}
-
-/// A recorded closed-loop sequence at one horizon.
-struct Recording {
-    model: BipedModel,
-    settings: NmpcSettings,
-    control_period: f64,
-    ticks: Vec<Tick>,
-    /// The closed-loop controller's OCP of each tick, when it still held it
-    /// after the tick (it does unless it prepared the next one).
-    ocps: Vec<Option<Ocp>>,
-}
-
-fn record() -> Recording {
-    record_from(PAPER, "scenarios/paper.ron", T_START)
-}
-
-/// Run `text`'s scenario in closed loop up to `t_start` and record the
-/// inputs of the next `TICKS + 1` control ticks.
-fn record_from(text: &str, name: &str, t_start: f64) -> Recording {
-    let sc = Scenario::from_ron(text, name).expect("scenario");
-    let opts = RunOptions::default();
-    let tc = sc.simulation.control_period;
-    let mut sim = Simulation::new(&sc, &opts).expect("simulation");
-    while sim.plant().state().t < t_start - tc - 1e-9 {
-        sim.step();
-        assert!(!sim.finished(), "the run ended before {t_start} s");
-    }
-    let mut ticks = Vec::new();
-    let mut ocps = Vec::new();
-    for _ in 0..=TICKS {
-        let st = *sim.plant().state();
-        ticks.push(Tick {
-            t: st.t,
-            step: st.step,
-            phase: st.phase,
-            x0: join(&st.theta, &st.thetadot),
-            reference: sim.reference().clone(),
-        });
-        sim.step();
-        assert!(!sim.finished(), "the run ended during the recording");
-        let o = sim.controller().ocp();
-        ocps.push((o.t0 == st.t).then(|| o.clone()));
-    }
-    Recording {
-        model: BipedModel::new(sc.model).expect("model"),
-        settings: sim.scenario().controller.clone(),
-        control_period: tc,
-        ticks,
-        ocps,
-    }
-}
 
 /// A benchmarked backend: name, settings, whether the next tick is prepared.
 type Variant = (&'static str, BackendSettings, bool);
@@ -173,87 +108,6 @@ fn variants(rec: &Recording) -> Vec<Variant> {
         false,
     ));
     v
-}
-
-/// A controller replaying a recording, primed with tick 0.
-struct Replay<'a> {
-    rec: &'a Recording,
-    settings: NmpcSettings,
-    prepare: bool,
-    ctrl: NmpcController,
-    next: usize,
-    /// The preparation made for the next tick, handed back to it (the
-    /// controller uses it only if that tick has its step and phase).
-    preparation: Option<Preparation>,
-}
-
-impl<'a> Replay<'a> {
-    fn new(
-        rec: &'a Recording,
-        (np, nc): (usize, usize),
-        backend: &BackendSettings,
-        prepare: bool,
-    ) -> Self {
-        let mut settings = rec.settings.clone();
-        settings.solver = backend.clone();
-        settings.horizon.np = np;
-        settings.horizon.nc = nc;
-        Self::with_settings(rec, settings, prepare)
-    }
-
-    fn with_settings(rec: &'a Recording, settings: NmpcSettings, prepare: bool) -> Self {
-        let ctrl = NmpcController::new(rec.model.clone(), settings.clone()).expect("controller");
-        let mut r = Self {
-            rec,
-            settings,
-            prepare,
-            ctrl,
-            next: 0,
-            preparation: None,
-        };
-        r.tick();
-        r
-    }
-
-    /// Run the next tick; returns its output and the time of the `control` call.
-    fn tick(&mut self) -> (nmpc_core::ControlOutput, Duration) {
-        if self.next > TICKS {
-            *self = Self::with_settings(self.rec, self.settings.clone(), self.prepare);
-        }
-        let k = self.next;
-        let tk = &self.rec.ticks[k];
-        let adapter = ReferenceAdapter(&tk.reference);
-        let start = Instant::now();
-        let input = TickInput {
-            t: tk.t,
-            step: tk.step,
-            phase: tk.phase,
-            x0: tk.x0,
-        };
-        let prep = self.preparation.take();
-        let out = self.ctrl.control(black_box(&input), prep, &adapter);
-        let elapsed = start.elapsed();
-        if self.prepare {
-            // as the closed loop: prepare the next tick from the prediction
-            let tc = self.rec.control_period;
-            if let Some(x0) = self.ctrl.predicted_state(tc) {
-                let next = TickInput {
-                    t: tk.t + tc,
-                    x0,
-                    ..input
-                };
-                self.preparation = self.ctrl.prepare(&next, &adapter);
-            }
-        }
-        self.next = k + 1;
-        (out, elapsed)
-    }
-}
-
-fn percentile(v: &[f64], p: f64) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    s[((s.len() - 1) as f64 * p).round() as usize]
 }
 
 /// One untimed replay per backend: faithfulness check and per-tick statistics.
@@ -477,25 +331,11 @@ fn bench_replay(
     });
 }
 
-/// Issue #16: every contact group on (soft, as in
-/// `scenarios/flat-foot-contact.ron`: f_min 20 N, μ_c 0.6, CoP in
-/// [−0.05, 0.12] m — the flat-foot sole, so rows are active on some of the
-/// replayed paper ticks), 20x10: `nmpc/<backend>_contact/20x10`. Before
+/// Issue #16: every contact group on ([`paper_contact_groups`]), 20x10: `nmpc/<backend>_contact/20x10`. Before
 /// timing, one untimed replay per backend prints its statuses and SQP and
 /// interior-point iterations per tick ([`report_iterations`]).
 fn bench_contact(c: &mut Criterion) {
-    use nmpc_core::{ContactConstraints, CopGroup, FrictionGroup, NormalForceGroup, Softness};
     let rec = record();
-    let soft = Softness::Soft { l1: 100.0, l2: 0.0 };
-    let contact = ContactConstraints {
-        normal: Some(NormalForceGroup { f_min: 20.0, soft }),
-        friction: Some(FrictionGroup { mu: 0.6, soft }),
-        cop: Some(CopGroup {
-            heel: 0.05,
-            toe: 0.12,
-            soft,
-        }),
-    };
     let mut group = c.benchmark_group("nmpc");
     group.sampling_mode(SamplingMode::Flat);
     group.sample_size(20);
@@ -505,18 +345,15 @@ fn bench_contact(c: &mut Criterion) {
         }
         let mut settings = rec.settings.clone();
         settings.solver = b.clone();
-        settings.contact = contact;
+        settings.contact = paper_contact_groups();
         bench_replay(&mut group, &rec, settings, prep, &format!("{name}_contact"));
     }
     group.finish();
 }
 
 /// Issue #16 on an instance the rows are made for: the closed loop of
-/// `scenarios/long-sole-push-contact.ron` (0.07/0.19 m sole, rows CoP in
-/// [−0.02, 0.14] m, μ_c 0.6, f_min 20 N, each soft l1 = 100; riccati-rti,
-/// observer on), which walks its 10 steps only with the rows, recorded over
-/// the 60 N hip push (t ≈ 3.30..4.30 s: the push at 3.4–3.6 s, the
-/// touchdown near 4.0 s, double support). Unlike `bench_contact`, whose
+/// `scenarios/long-sole-push-contact.ron` over its hip push
+/// ([`record_walk`]), with that scenario's groups. Unlike `bench_contact`, whose
 /// replayed paper states need a centre of pressure beyond the sole, the
 /// states here are those of a controller that plans with the rows.
 /// `nmpc/<backend>_contact_walk/20x10`; iterations are printed first.
@@ -528,34 +365,11 @@ fn bench_contact(c: &mut Criterion) {
 /// the machine of docs/benchmarks.md's first tables), so both sides of it
 /// must come from one run on the same states.
 fn bench_contact_walk(c: &mut Criterion) {
-    let rec = record_from(
-        include_str!("../../scenarios/long-sole-push-contact.ron"),
-        "scenarios/long-sole-push-contact.ron",
-        3.3,
-    );
-    assert!(
-        !rec.settings.contact.is_off(),
-        "the scenario has contact rows"
-    );
-    // the paper scenario's converged settings (as `bench_contact`)
-    let conv = SqpSettings {
-        max_iter: 10,
-        time_limit: 0.5,
-        ..SqpSettings::default()
-    };
-    let rti = SqpSettings {
-        mode: SqpMode::RealTimeIteration,
-        rti_steps: 1,
-        ..conv.clone()
-    };
+    let rec = record_walk();
     let mut group = c.benchmark_group("nmpc");
     group.sampling_mode(SamplingMode::Flat);
     group.sample_size(20);
-    for (name, b) in [
-        ("sqp_converged", BackendSettings::Sqp(conv.clone())),
-        ("riccati_converged", BackendSettings::Riccati(conv)),
-        ("riccati_rti", BackendSettings::Riccati(rti)),
-    ] {
+    for (name, b) in contact_backends() {
         let mut settings = rec.settings.clone();
         settings.solver = b;
         bench_replay(
