@@ -6,6 +6,7 @@
 #![allow(missing_docs)]
 
 mod atlas;
+mod batch;
 mod mjcf_cmd;
 mod model_cmd;
 mod ocp_cmd;

@@ -2,9 +2,9 @@
 //! horizon through the closed loop, in parallel (rayon), deterministic
 //! whatever the thread count; `sweep-merge` joins shard outputs. A shard is
 //! `--shard K/N` or, inside a Slurm job array, the array task
-//! ([`shard_from_env`]).
+//! ([`crate::batch::shard_from_env`]).
 
-use crate::output::RunMeta;
+use crate::batch::{self, effective_shard, parse_shard, Shard};
 use crate::walk_cmd::{load_scenario, parse_horizon, Backend, Horizon, OnOff};
 use crate::CmdError;
 use rayon::prelude::*;
@@ -167,76 +167,6 @@ fn expand_scenarios(spec: &[String]) -> Result<Vec<String>, CmdError> {
     Ok(out)
 }
 
-/// A shard `K/N`: the K-th (1-based) of N slices of the combinations.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Shard {
-    pub k: usize,
-    pub n: usize,
-}
-
-impl std::fmt::Display for Shard {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}/{}", self.k, self.n)
-    }
-}
-
-/// Parse `K/N` (1-based); clap names the flag and the value around the message.
-pub fn parse_shard(s: &str) -> Result<Shard, String> {
-    let (k, n) = s
-        .split_once('/')
-        .ok_or_else(|| "expected K/N, e.g. 1/4".to_string())?;
-    let k: usize = k.trim().parse().map_err(|_| format!("bad K `{k}`"))?;
-    let n: usize = n.trim().parse().map_err(|_| format!("bad N `{n}`"))?;
-    if n == 0 || k == 0 || k > n {
-        return Err(format!("need 1 <= K <= N, got {k}/{n}"));
-    }
-    Ok(Shard { k, n })
-}
-
-/// The shard of a Slurm job array task, from `SLURM_ARRAY_TASK_ID`,
-/// `_COUNT`, `_MIN` (default 0) and `_STEP` (default 1), as read by `get`;
-/// `None` outside an array job.
-pub fn shard_from_env(get: impl Fn(&str) -> Option<String>) -> Result<Option<Shard>, String> {
-    let Some(id) = get("SLURM_ARRAY_TASK_ID") else {
-        return Ok(None);
-    };
-    let num = |name: &str, default: Option<usize>| -> Result<usize, String> {
-        match get(name) {
-            Some(v) => v
-                .trim()
-                .parse()
-                .map_err(|_| format!("{name}=`{v}` is not a whole number")),
-            None => default.ok_or_else(|| format!("SLURM_ARRAY_TASK_ID is set but {name} is not")),
-        }
-    };
-    let id: usize = id
-        .trim()
-        .parse()
-        .map_err(|_| format!("SLURM_ARRAY_TASK_ID=`{id}` is not a whole number"))?;
-    let n = num("SLURM_ARRAY_TASK_COUNT", None)?;
-    let min = num("SLURM_ARRAY_TASK_MIN", Some(0))?;
-    let step = num("SLURM_ARRAY_TASK_STEP", Some(1))?.max(1);
-    if id < min || !(id - min).is_multiple_of(step) || (id - min) / step >= n {
-        return Err(format!(
-            "SLURM_ARRAY_TASK_ID={id} is not one of the {n} tasks from {min} in steps of {step}"
-        ));
-    }
-    let k = (id - min) / step + 1;
-    Ok(Some(Shard { k, n }))
-}
-
-/// `--shard` when given, else the Slurm job array's task (see [`shard_from_env`]).
-pub fn effective_shard(flag: Option<Shard>) -> Result<Option<Shard>, CmdError> {
-    if flag.is_some() {
-        return Ok(flag);
-    }
-    let s = shard_from_env(|k| std::env::var(k).ok()).map_err(CmdError::usage)?;
-    if let Some(s) = s {
-        eprintln!("shard {s} from the Slurm job array (SLURM_ARRAY_TASK_ID)");
-    }
-    Ok(s)
-}
-
 impl Row {
     /// The row of a combination that has not run (yet): status `error`, no figures.
     fn not_run(c: &Combo) -> Self {
@@ -396,21 +326,12 @@ fn csv_cells(r: &Row) -> [String; 25] {
 
 /// Write the rows of sweep.csv to `w`.
 fn write_csv_to<W: std::io::Write>(w: W, rows: &[Row]) -> csv::Result<()> {
-    let mut c = crate::output::csv_writer(w);
-    c.write_record(CSV_HEADER)?;
-    for r in rows {
-        c.write_record(csv_cells(r))?;
-    }
-    c.flush()?;
-    Ok(())
+    batch::write_csv(w, CSV_HEADER, rows.iter().map(csv_cells))
 }
 
 fn write_outputs(dir: &Path, file: &SweepFile) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
-    std::fs::write(
-        dir.join("sweep.json"),
-        serde_json::to_string_pretty(file)? + "\n",
-    )?;
+    batch::write_json(&dir.join("sweep.json"), file)?;
     write_csv_to(std::fs::File::create(dir.join("sweep.csv"))?, &file.rows)?;
     std::fs::write(dir.join("sweep.md"), markdown(file))?;
     crate::sweep_plot::sweep_plot(&dir.join("sweep_time_vs_error.svg"), &file.rows)
@@ -497,10 +418,6 @@ fn markdown(file: &SweepFile) -> String {
     s
 }
 
-fn meta_json() -> serde_json::Value {
-    serde_json::to_value(RunMeta::collect(0.0)).unwrap_or(serde_json::Value::Null)
-}
-
 pub fn run(args: Args) -> Result<(), CmdError> {
     let scenarios = expand_scenarios(&args.scenarios)?;
     let ndos: Vec<bool> = args.ndo.iter().map(|v| v.is_on()).collect();
@@ -535,24 +452,14 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     if let Some(Shard { k, n }) = shard {
         combos.retain(|c| c.index % n == k - 1);
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads.unwrap_or(0))
-        .build()
-        .map_err(|e| CmdError::failed(format!("thread pool: {e}")))?;
+    let pool = batch::pool(args.threads)?;
     let done = AtomicUsize::new(0);
     let n = combos.len();
     eprintln!(
         "sweep: {n} runs (of {total} combinations) on {} threads",
         pool.current_num_threads()
     );
-    let bar = indicatif::ProgressBar::new(n as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "[{bar:40}] {pos}/{len} runs ({elapsed}, eta {eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("#>-"),
-    );
+    let bar = batch::progress(n, false);
     let quick = args.quick;
     let rows: Vec<Row> = pool.install(|| {
         combos
@@ -572,7 +479,7 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     bar.finish_and_clear();
     let file = SweepFile {
         schema: "biped-nmpc/sweep/1".into(),
-        meta: meta_json(),
+        meta: batch::meta(),
         shard: shard.map(|s| s.to_string()),
         total_combinations: total,
         rows,
@@ -590,10 +497,7 @@ pub fn merge(args: MergeArgs) -> Result<(), CmdError> {
     let mut meta = serde_json::Value::Null;
     for d in &args.dirs {
         let p = d.join("sweep.json");
-        let text = std::fs::read_to_string(&p)
-            .map_err(|e| CmdError::usage(format!("cannot read {}: {e}", p.display())))?;
-        let f: SweepFile = serde_json::from_str(&text)
-            .map_err(|e| CmdError::usage(format!("{}: not a sweep.json: {e}", p.display())))?;
+        let f: SweepFile = batch::read_json(&p, "a sweep.json")?;
         if total != 0 && f.total_combinations != total {
             return Err(CmdError::usage(format!(
                 "{}: shards of different sweeps ({} vs {total} combinations)",
@@ -605,8 +509,7 @@ pub fn merge(args: MergeArgs) -> Result<(), CmdError> {
         meta = f.meta;
         rows.extend(f.rows);
     }
-    rows.sort_by_key(|r| r.combo.index);
-    rows.dedup_by_key(|r| r.combo.index);
+    batch::by_index(&mut rows, |r| r.combo.index);
     let file = SweepFile {
         schema: "biped-nmpc/sweep/1".into(),
         meta,
@@ -697,49 +600,6 @@ mod tests {
                 text.contains(flag) && text.contains(needle),
                 "{args:?}: {text}"
             );
-        }
-    }
-
-    #[test]
-    fn slurm_array_tasks_map_onto_shards_one_each() {
-        let env = |vars: &[(&str, &str)]| {
-            let v: Vec<(String, String)> = vars
-                .iter()
-                .map(|(a, b)| (a.to_string(), b.to_string()))
-                .collect();
-            move |k: &str| v.iter().find(|(a, _)| a == k).map(|(_, b)| b.clone())
-        };
-        assert_eq!(shard_from_env(env(&[])), Ok(None));
-        // --array=0-3: ids 0..3 are shards 1/4..4/4
-        for id in 0..4 {
-            let ids = id.to_string();
-            let got = shard_from_env(env(&[
-                ("SLURM_ARRAY_TASK_ID", &ids),
-                ("SLURM_ARRAY_TASK_COUNT", "4"),
-            ]));
-            assert_eq!(got, Ok(Some(Shard { k: id + 1, n: 4 })));
-        }
-        // --array=1-7:2 (1, 3, 5, 7)
-        let got = shard_from_env(env(&[
-            ("SLURM_ARRAY_TASK_ID", "5"),
-            ("SLURM_ARRAY_TASK_COUNT", "4"),
-            ("SLURM_ARRAY_TASK_MIN", "1"),
-            ("SLURM_ARRAY_TASK_STEP", "2"),
-        ]));
-        assert_eq!(got, Ok(Some(Shard { k: 3, n: 4 })));
-        for bad in [
-            vec![("SLURM_ARRAY_TASK_ID", "2")],
-            vec![
-                ("SLURM_ARRAY_TASK_ID", "x"),
-                ("SLURM_ARRAY_TASK_COUNT", "4"),
-            ],
-            vec![
-                ("SLURM_ARRAY_TASK_ID", "4"),
-                ("SLURM_ARRAY_TASK_COUNT", "4"),
-            ],
-        ] {
-            let e = shard_from_env(env(&bad)).unwrap_err();
-            assert!(e.contains("SLURM_ARRAY_TASK"), "{e}");
         }
     }
 

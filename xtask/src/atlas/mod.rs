@@ -17,7 +17,7 @@ mod maps;
 mod spec;
 mod table;
 
-use crate::sweep_cmd::{effective_shard, parse_shard, Shard};
+use crate::batch::{self, effective_shard, parse_shard, Shard};
 use crate::CmdError;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -198,8 +198,7 @@ fn atlas_file(
 }
 
 fn write_json(dir: &Path, f: &AtlasFile) -> std::io::Result<()> {
-    let text = serde_json::to_string_pretty(f).map_err(std::io::Error::other)? + "\n";
-    std::fs::write(dir.join("atlas.json"), text)
+    batch::write_json(&dir.join("atlas.json"), f)
 }
 
 /// atlas.csv (sorted), atlas.json and atlas.html.
@@ -212,34 +211,13 @@ fn write_outputs(dir: &Path, res: &Resolved, rows: &[Row], f: &AtlasFile) -> Res
     Ok(())
 }
 
-fn meta() -> serde_json::Value {
-    serde_json::to_value(crate::output::RunMeta::collect(0.0)).unwrap_or_default()
-}
-
-fn progress(n: usize, quiet: bool) -> indicatif::ProgressBar {
-    let bar = if quiet {
-        indicatif::ProgressBar::hidden()
-    } else {
-        indicatif::ProgressBar::new(n as u64)
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "[{bar:40}] {pos}/{len} runs ({elapsed}, eta {eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("#>-"),
-    );
-    bar
-}
-
 /// `--resume` into a folder of another spec would mix two atlases.
 fn check_same_atlas(out: &Path, res: &Resolved) -> Result<(), CmdError> {
     let p = out.join("atlas.json");
     let Ok(text) = std::fs::read_to_string(&p) else {
         return Ok(());
     };
-    let old: AtlasFile = serde_json::from_str(&text)
-        .map_err(|e| CmdError::usage(format!("{}: not an atlas.json: {e}", p.display())))?;
+    let old: AtlasFile = batch::parse_json(&p, &text, "an atlas.json")?;
     if old.spec_digest != spec::digest(&res.spec) || old.points != res.points {
         return Err(CmdError::usage(format!(
             "--resume: {} holds another atlas (its spec `{}` differs from this one): \
@@ -265,7 +243,7 @@ fn execute(
         table::open_append(csv_path, &axes)
             .map_err(|e| CmdError::failed(format!("{}: {e}", csv_path.display())))?,
     );
-    let bar = progress(todo.len(), quiet);
+    let bar = batch::progress(todo.len(), quiet);
     let rows = pool.install(|| {
         todo.par_iter()
             .map(|run| {
@@ -339,12 +317,9 @@ pub fn run(args: Args) -> Result<(), CmdError> {
         .copied()
         .filter(|r| done.binary_search_by_key(&r.index, |d| d.index).is_err())
         .collect();
-    write_json(&out, &atlas_file(&res, shard, done.len(), meta()))
+    write_json(&out, &atlas_file(&res, shard, done.len(), batch::meta()))
         .map_err(|e| CmdError::failed(format!("writing {}: {e}", out.display())))?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads.unwrap_or(0))
-        .build()
-        .map_err(|e| CmdError::failed(format!("thread pool: {e}")))?;
+    let pool = batch::pool(args.threads)?;
     eprintln!(
         "atlas `{}`: {} runs to do ({} of {} in this {}, {} already in {}) on {} threads",
         res.spec.name,
@@ -360,7 +335,7 @@ pub fn run(args: Args) -> Result<(), CmdError> {
     let mut rows = done;
     rows.extend(new);
     rows.sort_by_key(|r| r.index);
-    let file = atlas_file(&res, shard, rows.len(), meta());
+    let file = atlas_file(&res, shard, rows.len(), batch::meta());
     write_outputs(&out, &res, &rows, &file)?;
     print!("{}", html::text_summary(&res, &rows));
     println!("outputs: {}", out.display());
@@ -372,10 +347,7 @@ pub fn merge(args: MergeArgs) -> Result<(), CmdError> {
     let mut first: Option<AtlasFile> = None;
     for d in &args.dirs {
         let p = d.join("atlas.json");
-        let text = std::fs::read_to_string(&p)
-            .map_err(|e| CmdError::usage(format!("cannot read {}: {e}", p.display())))?;
-        let f: AtlasFile = serde_json::from_str(&text)
-            .map_err(|e| CmdError::usage(format!("{}: not an atlas.json: {e}", p.display())))?;
+        let f: AtlasFile = batch::read_json(&p, "an atlas.json")?;
         if let Some(a) = &first {
             if a.spec_digest != f.spec_digest {
                 return Err(CmdError::usage(format!(
@@ -391,8 +363,7 @@ pub fn merge(args: MergeArgs) -> Result<(), CmdError> {
         first.get_or_insert(f);
     }
     let first = first.ok_or_else(|| CmdError::usage("no shard folder given"))?;
-    rows.sort_by_key(|r| r.index);
-    rows.dedup_by_key(|r| r.index);
+    batch::by_index(&mut rows, |r| r.index);
     let res = Resolved::new(first.spec.clone(), true)?;
     if res.points != first.points {
         return Err(CmdError::usage(format!(

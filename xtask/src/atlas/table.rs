@@ -158,14 +158,8 @@ pub fn open_append(path: &Path, axes: &[Col]) -> std::io::Result<csv::Writer<std
 /// Write all rows (sorted by the caller) to `path`, atomically.
 pub fn write_all(path: &Path, axes: &[Col], rows: &[Row]) -> std::io::Result<()> {
     let tmp = path.with_extension("csv.tmp");
-    {
-        let mut w = crate::output::csv_writer(std::fs::File::create(&tmp)?);
-        w.write_record(header(axes))?;
-        for r in rows {
-            w.write_record(cells(axes, r))?;
-        }
-        w.flush()?;
-    }
+    let cells = rows.iter().map(|r| cells(axes, r));
+    crate::batch::write_csv(std::fs::File::create(&tmp)?, header(axes), cells)?;
     std::fs::rename(tmp, path)
 }
 
@@ -247,8 +241,7 @@ pub fn read(path: &Path, axes: &[Col]) -> Result<Vec<Row>, String> {
         .filter_map(Result::ok)
         .filter_map(|rec| parse_row(&rec, axes).ok())
         .collect();
-    rows.sort_by_key(|r| r.index);
-    rows.dedup_by_key(|r| r.index);
+    crate::batch::by_index(&mut rows, |r| r.index);
     Ok(rows)
 }
 
