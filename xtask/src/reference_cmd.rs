@@ -7,8 +7,10 @@
 //! Reads the top-level fields `model` (optional, `biped_model::ModelParams`,
 //! default spec Section 2), `gait` (`traj_gen::GaitParams`) and
 //! `initial_state` (`traj_gen::InitialState`, or `Periodic`: the gait's own
-//! periodic start, as in walker-sim's scenarios) of a RON scenario file (any
-//! other fields are ignored, so it works on full scenario files), builds the
+//! periodic start, as in walker-sim's scenarios) of a RON file: a gait-only
+//! file or a partial scenario (other fields are skipped), or a complete
+//! scenario, which is loaded and validated by walker-sim's scenario loader
+//! as `walk` loads it. It builds the
 //! reference and samples it every `--dt` seconds from 0 to the last
 //! touchdown. `--csv` writes the samples to stdout, `--out FILE` to a file;
 //! without `--csv` a short summary is printed (schedule, largest joint rate,
@@ -20,9 +22,12 @@
 
 use crate::CmdError;
 use biped_model::{relative_angles, BipedModel, ModelParams};
+use serde::de::{self, Error as _, Visitor};
+use serde::{Deserialize, Deserializer};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use traj_gen::{GaitParams, InitialState, RefSample, Reference};
+use walker_sim::InitialStateSpec;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -62,82 +67,118 @@ struct Inputs {
     init: InitialState,
 }
 
-fn field<T: serde::de::DeserializeOwned>(
-    shown: &str,
-    map: &ron::Map,
-    name: &str,
-) -> Result<Option<T>, CmdError> {
-    let Some(v) = map.get(&ron::Value::String(name.to_string())) else {
-        return Ok(None);
-    };
-    // an explicit `Some(..)` / `None` is accepted for the optional `model`
-    let v = match v.clone() {
-        ron::Value::Option(Some(inner)) => *inner,
-        ron::Value::Option(None) => return Ok(None),
-        other => other,
-    };
-    v.into_rust::<T>()
-        .map(Some)
-        .map_err(|e| CmdError::usage(format!("--scenario `{shown}`: field `{name}`: {e}")))
+/// The reader of a gait-only file (scenarios/gait-*.ron, paper-gait.ron) or
+/// of a partial scenario: `model` (optional, bare or `Some(…)`), `gait` and
+/// `initial_state` (walker-sim's file form: explicit or `Periodic`); any
+/// other field is skipped, except that the sections only a complete
+/// scenario has are noted (such a file is read by walker-sim's loader).
+#[derive(serde::Deserialize)]
+#[serde(rename = "Scenario")]
+struct GaitFile {
+    #[serde(default, deserialize_with = "de_model")]
+    model: Option<ModelParams>,
+    #[serde(deserialize_with = "de_gait")]
+    gait: GaitParams,
+    #[serde(deserialize_with = "de_initial_state")]
+    initial_state: InitialStateSpec,
+    #[serde(default, deserialize_with = "present")]
+    plant: bool,
+    #[serde(default, deserialize_with = "present")]
+    controller: bool,
+    #[serde(default, deserialize_with = "present")]
+    observer: bool,
+    #[serde(default, deserialize_with = "present")]
+    simulation: bool,
 }
 
-/// Read the scenario file; errors name the file and the field.
+/// A field's value read as `T`, its error naming the field.
+fn named<'de, D: Deserializer<'de>, T: Deserialize<'de>>(d: D, name: &str) -> Result<T, D::Error> {
+    T::deserialize(d).map_err(|e| D::Error::custom(format!("field `{name}`: {e}")))
+}
+
+fn de_gait<'de, D: Deserializer<'de>>(d: D) -> Result<GaitParams, D::Error> {
+    named(d, "gait")
+}
+
+fn de_initial_state<'de, D: Deserializer<'de>>(d: D) -> Result<InitialStateSpec, D::Error> {
+    named(d, "initial_state")
+}
+
+/// `model: (…)`, `model: Some((…))` or `model: None`.
+fn de_model<'de, D: Deserializer<'de>>(d: D) -> Result<Option<ModelParams>, D::Error> {
+    struct Model;
+    impl<'de> Visitor<'de> for Model {
+        type Value = Option<ModelParams>;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("the model's parameters, `Some(…)` of them or `None`")
+        }
+        fn visit_none<E: de::Error>(self) -> Result<Self::Value, E> {
+            Ok(None)
+        }
+        fn visit_some<D: Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
+            ModelParams::deserialize(d).map(Some)
+        }
+        fn visit_map<A: de::MapAccess<'de>>(self, map: A) -> Result<Self::Value, A::Error> {
+            ModelParams::deserialize(de::value::MapAccessDeserializer::new(map)).map(Some)
+        }
+    }
+    d.deserialize_any(Model)
+        .map_err(|e| D::Error::custom(format!("field `model`: {e}")))
+}
+
+/// Whether the field is there (its value is skipped).
+fn present<'de, D: Deserializer<'de>>(d: D) -> Result<bool, D::Error> {
+    de::IgnoredAny::deserialize(d).map(|_| true)
+}
+
+/// Read the scenario file; errors name the file and the field. A complete
+/// scenario (with `plant`, `controller`, `observer` and `simulation`) is
+/// loaded and validated by walker-sim, as `walk` loads it; a gait-only file
+/// or a partial scenario by [`GaitFile`].
 fn load(path: &Path) -> Result<Inputs, CmdError> {
     let shown = path.display().to_string();
     let text = std::fs::read_to_string(path)
         .map_err(|e| CmdError::usage(format!("--scenario: cannot read `{shown}`: {e}")))?;
-    let value: ron::Value = ron::Options::default()
+    let file: GaitFile = ron::Options::default()
         .from_str(&text)
         .map_err(|e| CmdError::usage(format!("--scenario `{shown}`: {e}")))?;
-    let ron::Value::Map(map) = value else {
-        return Err(CmdError::usage(format!(
-            "--scenario `{shown}`: expected a struct or map with the fields `gait` and `initial_state`"
-        )));
+    if file.plant && file.controller && file.observer && file.simulation {
+        let sc = walker_sim::Scenario::from_ron(&text, &format!("`{shown}`"))
+            .map_err(|e| CmdError::usage(format!("--scenario {e}")))?;
+        return Ok(Inputs {
+            model: sc.model,
+            gait: sc.gait,
+            init: sc.initial_state,
+        });
+    }
+    let model = file.model.unwrap_or_default();
+    let init = match file.initial_state {
+        InitialStateSpec::Explicit(x) => x,
+        InitialStateSpec::Periodic => periodic_start(&shown, &model, &file.gait)?,
     };
-    let missing =
-        |name: &str| CmdError::usage(format!("--scenario `{shown}`: missing field `{name}`"));
-    let model = field::<ModelParams>(&shown, &map, "model")?.unwrap_or_default();
-    let gait = field::<GaitParams>(&shown, &map, "gait")?.ok_or_else(|| missing("gait"))?;
-    let init = match map.get(&ron::Value::String("initial_state".into())) {
-        // a bare identifier (`Periodic`): `ron::Value` drops its name, so
-        // the field is read again with the scenario's own reader
-        Some(ron::Value::Unit) => periodic_start(&shown, &text, &model, &gait)?,
-        _ => field::<InitialState>(&shown, &map, "initial_state")?
-            .ok_or_else(|| missing("initial_state"))?,
-    };
-    Ok(Inputs { model, gait, init })
+    Ok(Inputs {
+        model,
+        gait: file.gait,
+        init,
+    })
 }
 
 /// `initial_state: Periodic` (walker-sim's scenario form): the gait's own
 /// periodic start of double support.
 fn periodic_start(
     shown: &str,
-    text: &str,
     model: &ModelParams,
     gait: &GaitParams,
 ) -> Result<InitialState, CmdError> {
-    #[derive(serde::Deserialize)]
-    #[serde(rename = "Scenario")]
-    struct Only {
-        initial_state: walker_sim::InitialStateSpec,
-    }
     let bad = |e: &dyn std::fmt::Display| {
         CmdError::usage(format!("--scenario `{shown}`: field `initial_state`: {e}"))
     };
-    let only: Only = ron::Options::default()
-        .from_str(text)
-        .map_err(|e| bad(&e))?;
-    match only.initial_state {
-        walker_sim::InitialStateSpec::Explicit(x) => Ok(x),
-        walker_sim::InitialStateSpec::Periodic => {
-            let m = BipedModel::new(*model).map_err(|e| bad(&e))?;
-            InitialState::periodic(&m, gait).map_err(|e| {
-                bad(&format!(
-                    "`Periodic`: the gait has no periodic start of double support: {e}"
-                ))
-            })
-        }
-    }
+    let m = BipedModel::new(*model).map_err(|e| bad(&e))?;
+    InitialState::periodic(&m, gait).map_err(|e| {
+        bad(&format!(
+            "`Periodic`: the gait has no periodic start of double support: {e}"
+        ))
+    })
 }
 
 /// The cells of one CSV row, in the order of [`csv_header`]: time to 6

@@ -230,3 +230,27 @@ fn a_periodic_initial_state_starts_at_the_gaits_periodic_start() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("initial_state"), "{}", stderr(&o));
 }
+
+/// A complete scenario is read by walker-sim's loader: scenarios/paper.ron
+/// gives the reference of its gait-only twin paper-gait.ron, and a bad value
+/// in a section the reference does not use (`seed`) is refused naming it.
+#[test]
+fn a_complete_scenario_is_loaded_and_validated_as_walk_loads_it() {
+    let csv = |path: &str| {
+        let o = xtask(&["reference", "--scenario", path, "--csv"]);
+        assert!(o.status.success(), "{path}: {}", stderr(&o));
+        stdout(&o)
+    };
+    let full = csv(&scenario("paper.ron"));
+    assert_eq!(full, csv(&scenario("paper-gait.ron")));
+    let text = std::fs::read_to_string(scenario("paper.ron")).unwrap();
+    assert!(text.contains("\n    seed: 0,"));
+    let bad = temp_file(
+        "bad-seed.ron",
+        &text.replacen("\n    seed: 0,", "\n    seed: \"zero\",", 1),
+    );
+    let o = xtask(&["reference", "--scenario", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("bad-seed.ron") && e.contains("`seed`"), "{e}");
+}
