@@ -3,20 +3,10 @@
 //! merge into the one-machine atlas; a run past its time limit is an `error`
 //! row; a cell's `walk` command repeats its run exactly.
 
-use std::path::Path;
 use std::process::{Command, Output};
 
 mod atlas_util;
 use atlas_util::*;
-
-fn xtask(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_xtask"))
-        .args(args)
-        .current_dir(dir)
-        .env_remove("SLURM_ARRAY_TASK_ID")
-        .output()
-        .unwrap()
-}
 
 fn ok(o: &Output) {
     assert!(
@@ -25,19 +15,6 @@ fn ok(o: &Output) {
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );
-}
-
-fn atlas(spec: &Path, out: &Path, more: &[&str]) -> Output {
-    let mut a = vec![
-        "atlas",
-        "--spec",
-        spec.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ];
-    a.extend_from_slice(more);
-    xtask(&a, &root())
 }
 
 #[test]
@@ -74,16 +51,7 @@ fn bad_specs_are_refused_before_any_run_naming_the_field() {
         (format!(r#"Atlas(name: "b", scenario: "{paper}", axis: [])"#), "axis"),
     ];
     for (i, (spec, needle)) in cases.iter().enumerate() {
-        let p = write(&d, &format!("bad{i}.ron"), spec);
-        let out = d.join(format!("out{i}"));
-        let o = atlas(&p, &out, &[]);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "case {i}: {err}");
-        assert!(err.contains(needle), "case {i}: `{needle}` not in: {err}");
-        assert!(
-            !out.exists(),
-            "case {i}: nothing may be written before the checks pass"
-        );
+        assert_refused(&d, i, spec, &[needle]);
     }
     let _ = std::fs::remove_dir_all(&d);
 }

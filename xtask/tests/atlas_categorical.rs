@@ -4,31 +4,8 @@
 //! atlas.csv, the two points differ, and a cell's `walk --set` command with
 //! the literal repeats its run bit for bit.
 
-use std::path::Path;
-use std::process::{Command, Output};
-
 mod atlas_util;
 use atlas_util::*;
-
-fn xtask(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_xtask"))
-        .args(args)
-        .current_dir(root())
-        .env_remove("SLURM_ARRAY_TASK_ID")
-        .output()
-        .unwrap()
-}
-
-fn atlas(spec: &Path, out: &Path) -> Output {
-    xtask(&[
-        "atlas",
-        "--spec",
-        spec.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ])
-}
 
 /// paper-push.ron, 2-step walks, a 150 N forward push of 0.2 s from 0.6 s,
 /// riccati-rti 10x5, NDO on; `axes` and `extra` spliced in.
@@ -108,15 +85,7 @@ fn bad_categorical_axes_are_refused_before_any_run_naming_axis_and_value() {
         ),
     ];
     for (i, (spec, needles)) in cases.iter().enumerate() {
-        let p = write(&d, &format!("bad{i}.ron"), spec);
-        let out = d.join(format!("out{i}"));
-        let o = atlas(&p, &out);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "case {i}: {err}");
-        for n in needles {
-            assert!(err.contains(n), "case {i}: `{n}` not in: {err}");
-        }
-        assert!(!out.exists(), "case {i}: nothing may be written");
+        assert_refused(&d, i, spec, needles);
     }
     let _ = std::fs::remove_dir_all(&d);
 }
@@ -127,7 +96,7 @@ fn the_push_point_as_an_axis_gives_two_different_rows_and_a_repeatable_command()
     // one axis: the page has a one-row map of it, with clickable cells
     let spec = write(&d, "point.ron", &push_spec(POINT, ""));
     let out = d.join("out");
-    let o = atlas(&spec, &out);
+    let o = atlas(&spec, &out, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rows = csv_without_timing(&out);
     assert_eq!(rows.len(), 1 + 2);
@@ -162,7 +131,7 @@ fn the_push_point_as_an_axis_gives_two_different_rows_and_a_repeatable_command()
     args[o + 1] = d.join("walk").display().to_string();
     args.extend(["--quiet", "--no-compare", "--no-report"].map(String::from));
     let a: Vec<&str> = args.iter().map(String::as_str).collect();
-    let w = xtask(&a);
+    let w = xtask(&a, &root());
     assert!(w.status.success(), "{}", String::from_utf8_lossy(&w.stderr));
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("walk/summary.json")).unwrap())
@@ -180,16 +149,19 @@ fn the_push_point_as_an_axis_gives_two_different_rows_and_a_repeatable_command()
 fn walk_set_takes_a_literal_and_names_a_bad_one() {
     let d = tmp("cat-walk");
     let out = d.join("w");
-    let r = xtask(&[
-        "walk",
-        "--scenario",
-        "scenarios/paper-push.ron",
-        "--set",
-        "plant.pushes[0].point=Elbow",
-        "--quiet",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let r = xtask(
+        &[
+            "walk",
+            "--scenario",
+            "scenarios/paper-push.ron",
+            "--set",
+            "plant.pushes[0].point=Elbow",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &root(),
+    );
     let err = String::from_utf8_lossy(&r.stderr);
     assert_eq!(r.status.code(), Some(2), "{err}");
     assert!(

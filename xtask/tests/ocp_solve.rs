@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::Output;
 
 mod common;
-use common::{scenario, stderr, xtask};
+use common::{read_json, scenario, stderr, xtask};
 
 fn paper() -> String {
     scenario("paper.ron")
@@ -16,22 +16,27 @@ fn paper() -> String {
 
 /// A fresh scratch directory for one test.
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("xtask-ocp-solve-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch(&format!("xtask-ocp-solve-{name}"))
 }
 
+/// `xtask ocp --scenario SCENARIO --at AT --out OUT` and `extra` flags.
+fn ocp(scenario: &str, at: &str, out: &str, extra: &[&str]) -> Output {
+    let mut a = vec!["ocp", "--scenario", scenario, "--at", at, "--out", out];
+    a.extend_from_slice(extra);
+    xtask(&a)
+}
+
+/// The problem of scenarios/paper.ron at `at` written to `out`.
 fn dump(at: &str, out: &Path) -> Output {
-    xtask(&[
-        "ocp",
-        "--scenario",
-        &paper(),
-        "--at",
-        at,
-        "--out",
-        out.to_str().unwrap(),
-    ])
+    ocp(&paper(), at, out.to_str().unwrap(), &[])
+}
+
+/// [`dump`] into `dir/name`, which must succeed; the file's path.
+fn dumped(dir: &Path, name: &str, at: &str) -> PathBuf {
+    let file = dir.join(name);
+    let o = dump(at, &file);
+    assert!(o.status.success(), "xtask ocp failed: {}", stderr(&o));
+    file
 }
 
 fn assert_exit(o: &Output, code: i32, needles: &[&str]) {
@@ -45,9 +50,7 @@ fn assert_exit(o: &Output, code: i32, needles: &[&str]) {
 #[test]
 fn ocp_then_solve_json() {
     let dir = scratch("roundtrip");
-    let file = dir.join("ocp.json");
-    let o = dump("0.5", &file);
-    assert!(o.status.success(), "xtask ocp failed: {}", stderr(&o));
+    let file = dumped(&dir, "ocp.json", "0.5");
     let text = std::fs::read_to_string(&file).expect("the instance file exists");
     let inst: OcpInstance = serde_json::from_str(&text).expect("parses as OcpInstance");
     assert!(
@@ -121,9 +124,7 @@ fn ocp_then_solve_json() {
 #[test]
 fn initial_guess_and_evaluate() {
     let dir = scratch("guess");
-    let file = dir.join("ocp.json");
-    let o = dump("0.3", &file);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let file = dumped(&dir, "ocp.json", "0.3");
     let solve = |f: &Path, extra: &[&str]| -> Value {
         let mut a = vec!["solve", "--ocp", f.to_str().unwrap(), "--json"];
         a.extend_from_slice(extra);
@@ -188,42 +189,14 @@ fn ocp_bad_inputs_exit_2() {
     assert_exit(&dump("-1", &out), 2, &["--at"]);
     assert_exit(&dump("nan", &out), 2, &["--at"]);
     // missing scenario
-    let o = xtask(&[
-        "ocp",
-        "--scenario",
-        "/nonexistent/s.ron",
-        "--at",
-        "0.1",
-        "--out",
-        out_s,
-    ]);
+    let o = ocp("/nonexistent/s.ron", "0.1", out_s, &[]);
     assert_exit(&o, 2, &["/nonexistent/s.ron"]);
     // unknown backend
-    let o = xtask(&[
-        "ocp",
-        "--scenario",
-        &paper(),
-        "--at",
-        "0.1",
-        "--out",
-        out_s,
-        "--backend",
-        "ipopt",
-    ]);
+    let o = ocp(&paper(), "0.1", out_s, &["--backend", "ipopt"]);
     assert_exit(&o, 2, &["ipopt"]);
     // a backend that is not built: its own message, exit code 1
     if !nmpc_core::slsqp::BUILT {
-        let o = xtask(&[
-            "ocp",
-            "--scenario",
-            &paper(),
-            "--at",
-            "0.1",
-            "--out",
-            out_s,
-            "--backend",
-            "slsqp",
-        ]);
+        let o = ocp(&paper(), "0.1", out_s, &["--backend", "slsqp"]);
         assert_exit(&o, 1, &["slsqp", "not built", "xtask-nlopt"]);
     }
     assert!(!out.exists());
@@ -243,15 +216,7 @@ fn ocp_after_a_fall_is_an_error() {
     )
     .unwrap();
     let out = dir.join("x.json");
-    let o = xtask(&[
-        "ocp",
-        "--scenario",
-        sc.to_str().unwrap(),
-        "--at",
-        "0.5",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = ocp(sc.to_str().unwrap(), "0.5", out.to_str().unwrap(), &[]);
     assert_exit(&o, 1, &["fell", "hip height", "--at 0.5"]);
     assert!(!out.exists());
     let _ = std::fs::remove_dir_all(&dir);
@@ -260,10 +225,8 @@ fn ocp_after_a_fall_is_an_error() {
 #[test]
 fn solve_bad_inputs_exit_2() {
     let dir = scratch("bad-solve");
-    let good_file = dir.join("good.json");
-    let o = dump("0", &good_file);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let good: Value = serde_json::from_str(&std::fs::read_to_string(&good_file).unwrap()).unwrap();
+    let good_file = dumped(&dir, "good.json", "0");
+    let good = read_json(&good_file);
     let solve = |v: &Value, name: &str| {
         let f = dir.join(name);
         std::fs::write(&f, serde_json::to_string(v).unwrap()).unwrap();
@@ -340,10 +303,8 @@ fn solve_bad_inputs_exit_2() {
 #[test]
 fn soft_limit_slack_is_reported() {
     let dir = scratch("soft");
-    let file = dir.join("t.json");
-    let o = dump("0.05", &file);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let mut v: Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    let file = dumped(&dir, "t.json", "0.05");
+    let mut v = read_json(&file);
     // tighten the swing-knee limit so that it binds (see nmpc-core's
     // tests/agreement.rs, fixture tick_0050_knee_limit)
     v["limits"]["q_min"][4] = Value::from(0.215);

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 mod common;
-use common::{root, xtask_at_root as xtask};
+use common::{read_json, root, run_ok, xtask_at_root as xtask};
 
 fn tmp(name: &str) -> PathBuf {
     common::scratch(&format!("biped-{name}"))
@@ -28,20 +28,19 @@ fn log_without_timing(path: &Path) -> Vec<Vec<String>> {
 
 /// `xtask walk` quietly, without the companion run and the report; must succeed.
 fn walk(scenario: &Path, out: &Path) {
-    let o = xtask()
-        .args([
-            "walk",
-            "--quiet",
-            "--no-compare",
-            "--no-report",
-            "--scenario",
-        ])
-        .arg(scenario)
-        .arg("--out")
-        .arg(out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    run_ok(
+        xtask()
+            .args([
+                "walk",
+                "--quiet",
+                "--no-compare",
+                "--no-report",
+                "--scenario",
+            ])
+            .arg(scenario)
+            .arg("--out")
+            .arg(out),
+    );
 }
 
 fn short_paper(dir: &Path, edit: impl Fn(String) -> String) -> PathBuf {
@@ -62,32 +61,13 @@ fn a_run_repeated_from_its_run_json_is_identical() {
     let a = d.join("a");
     walk(&sc, &a);
     let b = d.join("b");
-    let out = xtask()
-        .args([
-            "walk",
-            "--quiet",
-            "--no-compare",
-            "--no-report",
-            "--scenario",
-        ])
-        .arg(a.join("run.json"))
-        .arg("--out")
-        .arg(&b)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    walk(&a.join("run.json"), &b);
     let la = log_without_timing(&a.join("log.csv"));
     let lb = log_without_timing(&b.join("log.csv"));
     assert!(la.len() > 50);
     assert_eq!(la, lb, "the repeated run differs");
-    let ra: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(a.join("run.json")).unwrap()).unwrap();
-    let rb: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(b.join("run.json")).unwrap()).unwrap();
+    let ra = read_json(&a.join("run.json"));
+    let rb = read_json(&b.join("run.json"));
     assert_eq!(ra["scenario"], rb["scenario"]);
     for key in ["git_revision", "rustc", "cpu_model", "cores"] {
         assert!(!ra["meta"][key].is_null(), "run.json lacks meta.{key}");

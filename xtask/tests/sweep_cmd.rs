@@ -4,12 +4,13 @@
 use std::path::Path;
 
 mod common;
-use common::xtask_at_root as xtask;
+use common::{read_json, run_ok, xtask_at_root as xtask};
 
 fn rows(dir: &Path) -> Vec<serde_json::Value> {
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("sweep.json")).unwrap()).unwrap();
-    v["rows"].as_array().unwrap().clone()
+    read_json(&dir.join("sweep.json"))["rows"]
+        .as_array()
+        .unwrap()
+        .clone()
 }
 
 #[test]
@@ -28,16 +29,11 @@ fn quick_sweep_shards_and_merge() {
         "10x5,12x6",
     ];
     let full = tmp.join("full");
-    let out = xtask()
-        .args(common)
-        .args(["--threads", "2", "--out"])
-        .arg(&full)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    run_ok(
+        xtask()
+            .args(common)
+            .args(["--threads", "2", "--out"])
+            .arg(&full),
     );
     for f in [
         "sweep.csv",
@@ -66,31 +62,21 @@ fn quick_sweep_shards_and_merge() {
     // two shards with one thread each, merged: the same rows, bit for bit
     for k in 1..=2 {
         let d = tmp.join(format!("s{k}"));
-        let out = xtask()
-            .args(common)
-            .args(["--threads", "1", "--shard", &format!("{k}/2"), "--out"])
-            .arg(&d)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        run_ok(
+            xtask()
+                .args(common)
+                .args(["--threads", "1", "--shard", &format!("{k}/2"), "--out"])
+                .arg(&d),
         );
         assert_eq!(rows(&d).len(), 3);
     }
     let merged = tmp.join("merged");
-    let out = xtask()
-        .args(["sweep-merge", "--out"])
-        .arg(&merged)
-        .arg(tmp.join("s1"))
-        .arg(tmp.join("s2"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    run_ok(
+        xtask()
+            .args(["sweep-merge", "--out"])
+            .arg(&merged)
+            .arg(tmp.join("s1"))
+            .arg(tmp.join("s2")),
     );
     let m = rows(&merged);
     assert_eq!(m.len(), r.len());

@@ -3,6 +3,7 @@
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 
 /// Columns that measure time (differ between machines and runs).
 pub const TIMING: [&str; 3] = ["tick_p50_ms", "tick_max_ms", "wall_s"];
@@ -21,6 +22,48 @@ pub fn root() -> PathBuf {
         .parent()
         .unwrap()
         .to_path_buf()
+}
+
+/// Run the xtask binary with `args` in `dir`, outside any Slurm job array.
+pub fn xtask(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(args)
+        .current_dir(dir)
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .output()
+        .unwrap()
+}
+
+/// `xtask atlas --spec SPEC --out OUT --quiet` and `more` flags, from the
+/// workspace root.
+pub fn atlas(spec: &Path, out: &Path, more: &[&str]) -> Output {
+    let mut a = vec![
+        "atlas",
+        "--spec",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ];
+    a.extend_from_slice(more);
+    xtask(&a, &root())
+}
+
+/// Case `i` of bad specs: `spec` written as DIR/badI.ron is refused (exit 2)
+/// before any run, its stderr naming every needle, nothing written.
+pub fn assert_refused(dir: &Path, i: usize, spec: &str, needles: &[&str]) {
+    let p = write(dir, &format!("bad{i}.ron"), spec);
+    let out = dir.join(format!("out{i}"));
+    let o = atlas(&p, &out, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "case {i}: {err}");
+    for n in needles {
+        assert!(err.contains(n), "case {i}: `{n}` not in: {err}");
+    }
+    assert!(
+        !out.exists(),
+        "case {i}: nothing may be written before the checks pass"
+    );
 }
 
 /// A small atlas: 1-step walks of paper.ron, 2 × 2 grid, NDO on/off,

@@ -42,6 +42,19 @@ pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// Run `cmd` and assert that it succeeded (its stderr in the message).
+pub fn run_ok(cmd: &mut Command) -> Output {
+    let o = cmd.output().expect("run the xtask binary");
+    assert!(o.status.success(), "{}", stderr(&o));
+    o
+}
+
+/// A JSON file as a value.
+pub fn read_json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).expect("read the JSON file");
+    serde_json::from_str(&text).expect("parse the JSON file")
+}
+
 /// A fresh, empty scratch folder `NAME` for one test, under Cargo's
 /// per-target temporary folder (`target/tmp`, removed by `cargo clean`),
 /// so runs leave nothing in the system's `/tmp`.
