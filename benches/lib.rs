@@ -12,8 +12,8 @@
 use biped_model::{BipedModel, Phase};
 use nmpc_core::prediction::join;
 use nmpc_core::{
-    BackendSettings, ContactConstraints, CopGroup, FrictionGroup, NmpcController, NmpcSettings,
-    NormalForceGroup, Ocp, Preparation, Softness, SqpMode, SqpSettings, TickInput, Vec10,
+    BackendSettings, ContactConstraints, NmpcController, NmpcSettings, Ocp, Preparation, Softness,
+    SqpMode, SqpSettings, TickInput, Vec10,
 };
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -212,15 +212,7 @@ pub fn record_walk() -> Recording {
 /// l1 = 100.
 pub fn paper_contact_groups() -> ContactConstraints {
     let soft = Softness::Soft { l1: 100.0, l2: 0.0 };
-    ContactConstraints {
-        normal: Some(NormalForceGroup { f_min: 20.0, soft }),
-        friction: Some(FrictionGroup { mu: 0.6, soft }),
-        cop: Some(CopGroup {
-            heel: 0.05,
-            toe: 0.12,
-            soft,
-        }),
-    }
+    ContactConstraints::all(20.0, 0.6, 0.05, 0.12, soft)
 }
 
 /// The backends of the contact benches, with the paper scenario's

@@ -73,15 +73,7 @@ fn force_derivatives_match_finite_differences() {
 /// An OCP of the fixture with every contact group on.
 fn with_all_groups(ocp: &Ocp, soft: Softness) -> Ocp {
     let mut o = ocp.clone();
-    o.contact = ContactConstraints {
-        normal: Some(NormalForceGroup { f_min: 20.0, soft }),
-        friction: Some(FrictionGroup { mu: 0.6, soft }),
-        cop: Some(CopGroup {
-            heel: 0.05,
-            toe: 0.12,
-            soft,
-        }),
-    };
+    o.contact = ContactConstraints::all(20.0, 0.6, 0.05, 0.12, soft);
     o
 }
 

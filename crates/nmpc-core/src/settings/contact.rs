@@ -69,6 +69,16 @@ pub struct ContactConstraints {
 }
 
 impl ContactConstraints {
+    /// Every group on with one softness: `F_y ≥ f_min`, `|F_x| ≤ μ_c F_y`
+    /// and the centre of pressure in `[−heel, toe]`.
+    pub fn all(f_min: f64, mu: f64, heel: f64, toe: f64, soft: Softness) -> Self {
+        ContactConstraints {
+            normal: Some(NormalForceGroup { f_min, soft }),
+            friction: Some(FrictionGroup { mu, soft }),
+            cop: Some(CopGroup { heel, toe, soft }),
+        }
+    }
+
     /// Are all groups off (the default)?
     pub fn is_off(&self) -> bool {
         self.normal.is_none() && self.friction.is_none() && self.cop.is_none()
