@@ -110,6 +110,7 @@ fn stage_rows_match_finite_differences_through_the_impact_map() {
         let mut st = StageLinearization::default();
         ocp.linearize_stage(&mut ws, jj, &x, &uu, &mut st).unwrap();
         assert_eq!(st.contact, lin, "stage {jj}: rows of the linearization");
+        assert_rows_in_force_basis(&lin, jj);
         let mut v = ContactLinearization::default();
         let mut g = |x: &Vec10, u: &Vec5| {
             ocp.contact_rows(&mut ws, jj, x, u, false, &mut v).unwrap();
@@ -133,6 +134,42 @@ fn stage_rows_match_finite_differences_through_the_impact_map() {
             assert!(err < 1e-5 * (1.0 + fd.amax()), "stage {jj} tau{k}: {err:e}");
         }
     }
+}
+
+/// The rows' gradients are `coef` times the force basis (the Riccati
+/// interior point forms its Hessian blocks from the basis).
+fn assert_rows_in_force_basis(lin: &ContactLinearization, j: usize) {
+    let (gx, gu) = (lin.coef * lin.basis_x, lin.coef * lin.basis_u);
+    let ex = (gx - lin.gx).amax();
+    let eu = (gu - lin.gu).amax();
+    assert!(
+        ex <= 1e-12 * (1.0 + lin.gx.amax()),
+        "stage {j}: ∂g/∂x {ex:e}"
+    );
+    assert!(
+        eu <= 1e-12 * (1.0 + lin.gu.amax()),
+        "stage {j}: ∂g/∂τ {eu:e}"
+    );
+    assert!(lin.gu.amax() > 0.0, "stage {j}: rows without gradient");
+}
+
+#[test]
+fn stage_rows_are_combinations_of_the_force_basis_in_both_phases() {
+    let ocp = with_all_groups(&load("tick_0900_touchdown_in_horizon"), Softness::Hard);
+    let mut ws = PredictionWorkspace::new(&ocp.model);
+    let mut xs = vec![Vec10::zeros(); ocp.np()];
+    let u = ocp.tau_ref.clone();
+    ocp.rollout(&mut ws, &u, &mut xs).unwrap();
+    let mut phases = Vec::new();
+    for j in 0..ocp.np() {
+        let x = if j == 0 { ocp.x0 } else { xs[j - 1] };
+        let mut lin = ContactLinearization::default();
+        ocp.contact_rows(&mut ws, j, &x, &u[ocp.input_index(j)], true, &mut lin)
+            .unwrap();
+        assert_rows_in_force_basis(&lin, j);
+        phases.push(ocp.stages[j].phase);
+    }
+    assert!(phases.contains(&Phase::Dsp) && phases.contains(&Phase::Ssp));
 }
 
 #[test]

@@ -175,6 +175,14 @@ pub struct ContactLinearization {
     pub gx: SMatrix<f64, SLOTS, 10>,
     /// `∂g/∂τ_{σ(j)}`.
     pub gu: SMatrix<f64, SLOTS, 5>,
+    /// The rows in the basis of the forces: `g_r = Σ_i coef[(r, i)] v_i +
+    /// c_r` with `v = (F_x, F_y, λ_x, λ_y, τ1)`, so the gradient of row r
+    /// is `Σ_i coef[(r, i)] (basis_x, basis_u)_i` (with the gradients).
+    pub coef: SMatrix<f64, SLOTS, 5>,
+    /// `∂v/∂x_j` (through the impact map at an impact stage; the row of τ1 is 0).
+    pub basis_x: SMatrix<f64, 5, 10>,
+    /// `∂v/∂τ_{σ(j)}` (the row of τ1 is `e_1ᵀ`).
+    pub basis_u: SMatrix<f64, 5, 5>,
 }
 
 impl Default for ContactLinearization {
@@ -183,6 +191,9 @@ impl Default for ContactLinearization {
             g: SlotVec::zeros(),
             gx: SMatrix::zeros(),
             gu: SMatrix::zeros(),
+            coef: SMatrix::zeros(),
+            basis_x: SMatrix::zeros(),
+            basis_u: SMatrix::zeros(),
         }
     }
 }
@@ -312,14 +323,20 @@ impl Ocp {
         if jac {
             let km = SMatrix::<f64, SLOTS, 4>::from_fn(|r, i| k[r][i]);
             let mut gx = km * f.d_x;
+            let mut bx = f.d_x;
             if let Some(d) = d_impact {
                 gx *= d;
+                bx *= d;
             }
             out.gx = gx;
             out.gu = km * f.d_tau;
             for r in 0..SLOTS {
                 out.gu[(r, 0)] += k[r][4];
             }
+            out.coef = SMatrix::from_fn(|r, i| k[r][i]);
+            out.basis_x.fixed_rows_mut::<4>(0).copy_from(&bx);
+            out.basis_u.fixed_rows_mut::<4>(0).copy_from(&f.d_tau);
+            out.basis_u[(4, 0)] = 1.0;
         }
     }
 

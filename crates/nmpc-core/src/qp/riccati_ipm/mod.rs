@@ -76,7 +76,8 @@
 //! rows), loading the data and writing the step; `factor` is the Riccati
 //! recursion, `ipm` the shortcut and the interior point, `rules` its step
 //! and stopping rules with contact rows, `soft` the
-//! elimination of the soft rows, `stage_rows` the contact rows, `warm`
+//! elimination of the soft rows, `stage_rows` the contact rows and
+//! `stage_blocks` their Hessian blocks, `warm`
 //! the warm start. nalgebra only: no file here imports
 //! clarabel or the clarabel subsolvers.
 
@@ -84,6 +85,7 @@ mod factor;
 mod ipm;
 mod rules;
 mod soft;
+mod stage_blocks;
 mod stage_rows;
 mod warm;
 

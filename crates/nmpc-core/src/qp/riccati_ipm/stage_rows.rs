@@ -18,10 +18,9 @@
 //! rear-foot slot in SSP is an inert row `0 ≤ 1`.
 //!
 //! The work per stage follows the rows that have a gradient (the *live*
-//! ones: the inert rear-foot rows of SSP have none): the Hessian blocks are
-//! the sum `Σ_r Σ_r a_r a_rᵀ − Σ_g (W a)_g (W a)_gᵀ / D_g` of rank-one terms
-//! over them (upper triangle, then mirrored) instead of dense products with
-//! the 8×8 `W`, and the row products `a_r δ`, `Aᵀ v'` skip the others.
+//! ones: the inert rear-foot rows of SSP have none): the row products
+//! `a_r δ`, `Aᵀ v'` skip the others. The Hessian blocks are formed in the
+//! basis of the forces, [`super::stage_blocks`].
 
 use super::RiccatiQp;
 use crate::ocp::contact::{SLOTS, SLOT_INFO};
@@ -46,6 +45,9 @@ pub(super) struct StageRows {
     /// number of existing slots (0: no stage rows at all)
     pub(super) nr: usize,
     pub(super) on: [bool; SLOTS],
+    /// per group: its existing slots, in order, and their number
+    pub(super) gslots: [[usize; SLOTS]; 3],
+    pub(super) ngslots: [usize; 3],
     /// per group (0 normal, 1 friction, 2 CoP): `Some((l1, h))` when soft
     pub(super) soft: [Option<(f64, f64)>; 3],
     pub(super) nsc: usize,
@@ -73,6 +75,13 @@ pub(super) struct StageRows {
     pub(super) dl0: Vec<[f64; 3]>,
     pub(super) corr0: Vec<[f64; 3]>,
     pub(super) exi: Vec<[f64; 3]>,
+    /// per stage: the rows in the force basis, `a_r = Σ_i K_ri (φx, φu)_i`
+    /// ([`crate::ocp::contact::ContactLinearization::coef`], `basis_x`, `basis_u`)
+    pub(super) coef: Vec<SMatrix<f64, SLOTS, 5>>,
+    pub(super) phx: Vec<SMatrix<f64, 5, 10>>,
+    pub(super) phu: Vec<Mat5>,
+    /// per stage: whether the rear foot's force rows of `phx`, `phu` may be nonzero (DSP)
+    pub(super) dsp: Vec<bool>,
     /// Hessian blocks per stage: `CᵀWC`, `CᵀWD`, `DᵀWD`
     pub(super) hxx: Vec<Mat10>,
     pub(super) hxu: Vec<Mat10x5>,
@@ -87,8 +96,12 @@ impl StageRows {
         let (slots, nr) = ocp.contact_slots();
         self.nr = nr;
         self.on = [false; SLOTS];
+        self.ngslots = [0; 3];
         for &s in &slots[..nr] {
             self.on[s] = true;
+            let g = SLOT_INFO[s].0;
+            self.gslots[g][self.ngslots[g]] = s;
+            self.ngslots[g] += 1;
         }
         self.soft = [None; 3];
         self.nsc = 0;
@@ -129,6 +142,10 @@ impl StageRows {
         ] {
             *v = vec![[0.0; 3]; np];
         }
+        self.coef = vec![SMatrix::zeros(); np];
+        self.phx = vec![SMatrix::zeros(); np];
+        self.phu = vec![Mat5::zeros(); np];
+        self.dsp = vec![false; np];
         self.hxx = vec![Mat10::zeros(); np];
         self.hxu = vec![Mat10x5::zeros(); np];
         self.huu = vec![Mat5::zeros(); np];
@@ -140,6 +157,13 @@ impl StageRows {
     pub(super) fn load(&mut self, d: &QpData) {
         for (j, lin) in d.lin.iter().enumerate() {
             let mut n = 0;
+            self.coef[j] = lin.contact.coef;
+            self.phx[j] = lin.contact.basis_x;
+            self.phu[j] = lin.contact.basis_u;
+            self.dsp[j] = (2..4).any(|i| {
+                self.phx[j].row(i).iter().any(|v| *v != 0.0)
+                    || self.phu[j].row(i).iter().any(|v| *v != 0.0)
+            });
             for s in 0..SLOTS {
                 self.b[j][s] = -lin.contact.g[s];
                 let a = &mut self.a[j][s];
@@ -156,6 +180,12 @@ impl StageRows {
             }
             self.nlive[j] = n;
         }
+    }
+
+    /// The existing slots of group `g` (0 normal, 1 friction, 2 CoP).
+    #[inline]
+    pub(super) fn group_slots(&self, g: usize) -> &[usize] {
+        &self.gslots[g][..self.ngslots[g]]
     }
 
     /// The live slots of stage `j`.
@@ -194,10 +224,11 @@ impl StageRows {
     pub(super) fn rows(&self, j: usize, dx: &Vec10, du: &Vec5, with_xi: bool) -> Row8 {
         let v = self.products(j, dx, du);
         let mut r = [0.0; SLOTS];
-        for s in (0..SLOTS).filter(|&s| self.on[s]) {
-            r[s] = v[s] - self.b[j][s];
-            if with_xi {
-                if let Some((g, _, _)) = self.soft_of(s) {
+        for g in 0..3 {
+            let xi = self.soft[g].is_some() && with_xi;
+            for &s in self.group_slots(g) {
+                r[s] = v[s] - self.b[j][s];
+                if xi {
                     r[s] -= self.xi[j][g];
                 }
             }
@@ -292,54 +323,6 @@ impl RiccatiQp {
         (mu, rmax)
     }
 
-    /// `W = diag(Σ) − Σ_g w_g w_gᵀ/D_g` of stage `j` and its Hessian blocks
-    /// `[C D]ᵀ W [C D]`, as rank-one terms over the live rows.
-    pub(super) fn stage_rows_weights(&mut self) {
-        let r = &mut self.rows;
-        for j in 0..self.np {
-            for s in (0..SLOTS).filter(|&s| r.on[s]) {
-                r.w[j][s] = r.l[j][s] / r.s[j][s];
-            }
-            let mut h = [[0.0; 15]; 15];
-            let live = &r.live[j][..r.nlive[j]];
-            for &s in live {
-                rank_one(&mut h, &r.a[j][s], r.w[j][s]);
-            }
-            for g in 0..3 {
-                if let Some((_, hg)) = r.soft[g] {
-                    r.w0[j][g] = r.l0[j][g] / r.s0[j][g];
-                    let mut dg = r.w0[j][g] + hg;
-                    for s in (0..SLOTS).filter(|&s| r.on[s] && SLOT_INFO[s].0 == g) {
-                        dg += r.w[j][s];
-                    }
-                    let mut v = [0.0; 15];
-                    for &s in live.iter().filter(|&&s| SLOT_INFO[s].0 == g) {
-                        let w = r.w[j][s];
-                        for (vk, ak) in v.iter_mut().zip(&r.a[j][s]) {
-                            *vk += w * ak;
-                        }
-                    }
-                    rank_one(&mut h, &v, -1.0 / dg);
-                }
-            }
-            let sym = |p: usize, q: usize| if p <= q { h[p][q] } else { h[q][p] };
-            r.hxx[j] = Mat10::from_fn(sym);
-            r.hxu[j] = Mat10x5::from_fn(|p, q| h[p][10 + q]);
-            r.huu[j] = Mat5::from_fn(|p, q| sym(10 + p, 10 + q));
-        }
-    }
-
-    /// Barrier-free: no stage-row terms in the Hessian.
-    pub(super) fn stage_rows_zero_weights(&mut self) {
-        let r = &mut self.rows;
-        for j in 0..self.np {
-            r.hxx[j] = Mat10::zeros();
-            r.hxu[j] = Mat10x5::zeros();
-            r.huu[j] = Mat5::zeros();
-            r.ru[j] = Vec5::zeros();
-        }
-    }
-
     /// The rows' part of the Newton right-hand side: `Cᵀ v'` into the node
     /// gradient, `Dᵀ v'` into the input's (or, in the tail, into `ru`);
     /// each soft group's `e_g / D_g` kept in `exi`.
@@ -347,23 +330,23 @@ impl RiccatiQp {
         let nc = self.nc;
         for j in 0..self.np {
             let r = &mut self.rows;
-            let mut v = SMatrix::<f64, SLOTS, 1>::zeros();
-            for s in (0..SLOTS).filter(|&s| r.on[s]) {
-                v[s] = r.w[j][s] * r.rs[j][s] - (r.corr[j][s] - sigma_mu) / r.s[j][s];
-            }
-            let mut vp = v;
+            let mut vp = [0.0; SLOTS];
             for g in 0..3 {
+                let (gs, n) = (r.gslots[g], r.ngslots[g]);
+                for &s in &gs[..n] {
+                    vp[s] = r.w[j][s] * r.rs[j][s] - (r.corr[j][s] - sigma_mu) / r.s[j][s];
+                }
                 if let Some((l1, h)) = r.soft[g] {
                     let v0 = r.w0[j][g] * r.rs0[j][g] - (r.corr0[j][g] - sigma_mu) / r.s0[j][g];
                     let mut e = v0 - h * r.xi[j][g] - l1;
                     let mut dg = r.w0[j][g] + h;
-                    for s in (0..SLOTS).filter(|&s| r.on[s] && SLOT_INFO[s].0 == g) {
-                        e += v[s];
+                    for &s in &gs[..n] {
+                        e += vp[s];
                         dg += r.w[j][s];
                     }
                     let ed = e / dg;
                     r.exi[j][g] = ed;
-                    for s in (0..SLOTS).filter(|&s| r.on[s] && SLOT_INFO[s].0 == g) {
+                    for &s in &gs[..n] {
                         vp[s] -= r.w[j][s] * ed;
                     }
                 }
@@ -399,18 +382,19 @@ impl RiccatiQp {
             let du = self.dir.ddu[j.min(nc - 1)];
             let ad = self.rows.products(j, &self.dir.ddx[j], &du);
             let r = &mut self.rows;
-            let mut dxi = [0.0; 3];
             for g in 0..3 {
+                let (gs, n) = (r.gslots[g], r.ngslots[g]);
+                let mut dxi = 0.0;
                 if let Some((_, h)) = r.soft[g] {
                     let mut num = 0.0;
                     let mut dg = r.w0[j][g] + h;
-                    for s in (0..SLOTS).filter(|&s| r.on[s] && SLOT_INFO[s].0 == g) {
+                    for &s in &gs[..n] {
                         num += r.w[j][s] * ad[s];
                         dg += r.w[j][s];
                     }
-                    dxi[g] = num / dg + r.exi[j][g];
-                    r.dxi[j][g] = dxi[g];
-                    let ds = dxi[g] - r.rs0[j][g];
+                    dxi = num / dg + r.exi[j][g];
+                    r.dxi[j][g] = dxi;
+                    let ds = dxi - r.rs0[j][g];
                     let rc = r.l0[j][g] * r.s0[j][g] + r.corr0[j][g] - sigma_mu;
                     let dl = -(rc + r.l0[j][g] * ds) / r.s0[j][g];
                     r.ds0[j][g] = ds;
@@ -418,17 +402,15 @@ impl RiccatiQp {
                     amax = limit(amax, r.s0[j][g], ds);
                     amax = limit(amax, r.l0[j][g], dl);
                 }
-            }
-            for s in (0..SLOTS).filter(|&s| r.on[s]) {
-                let g = SLOT_INFO[s].0;
-                let cd = ad[s] - if r.soft[g].is_some() { dxi[g] } else { 0.0 };
-                let ds = -r.rs[j][s] - cd;
-                let rc = r.l[j][s] * r.s[j][s] + r.corr[j][s] - sigma_mu;
-                let dl = -(rc + r.l[j][s] * ds) / r.s[j][s];
-                r.ds[j][s] = ds;
-                r.dl[j][s] = dl;
-                amax = limit(amax, r.s[j][s], ds);
-                amax = limit(amax, r.l[j][s], dl);
+                for &s in &gs[..n] {
+                    let ds = -r.rs[j][s] - (ad[s] - dxi);
+                    let rc = r.l[j][s] * r.s[j][s] + r.corr[j][s] - sigma_mu;
+                    let dl = -(rc + r.l[j][s] * ds) / r.s[j][s];
+                    r.ds[j][s] = ds;
+                    r.dl[j][s] = dl;
+                    amax = limit(amax, r.s[j][s], ds);
+                    amax = limit(amax, r.l[j][s], dl);
+                }
             }
         }
         amax
@@ -518,20 +500,6 @@ impl RiccatiQp {
             }
         }
         f
-    }
-}
-
-/// `h += α v vᵀ` on the upper triangle.
-#[inline]
-fn rank_one(h: &mut [[f64; 15]; 15], v: &Grad, alpha: f64) {
-    for p in 0..15 {
-        let vp = alpha * v[p];
-        if vp == 0.0 {
-            continue;
-        }
-        for q in p..15 {
-            h[p][q] += vp * v[q];
-        }
     }
 }
 
