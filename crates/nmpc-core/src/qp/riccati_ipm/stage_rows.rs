@@ -78,8 +78,8 @@ pub(super) struct StageRows {
     /// per stage: the rows in the force basis, `a_r = Σ_i K_ri (φx, φu)_i`
     /// ([`crate::ocp::contact::ContactLinearization::coef`], `basis_x`, `basis_u`)
     pub(super) coef: Vec<SMatrix<f64, SLOTS, 5>>,
-    pub(super) phx: Vec<SMatrix<f64, 5, 10>>,
-    pub(super) phu: Vec<Mat5>,
+    pub(super) phx: Vec<[[f64; 10]; 5]>,
+    pub(super) phu: Vec<[[f64; 5]; 5]>,
     /// per stage: whether the rear foot's force rows of `phx`, `phu` may be nonzero (DSP)
     pub(super) dsp: Vec<bool>,
     /// Hessian blocks per stage: `CᵀWC`, `CᵀWD`, `DᵀWD`
@@ -143,8 +143,8 @@ impl StageRows {
             *v = vec![[0.0; 3]; np];
         }
         self.coef = vec![SMatrix::zeros(); np];
-        self.phx = vec![SMatrix::zeros(); np];
-        self.phu = vec![Mat5::zeros(); np];
+        self.phx = vec![[[0.0; 10]; 5]; np];
+        self.phu = vec![[[0.0; 5]; 5]; np];
         self.dsp = vec![false; np];
         self.hxx = vec![Mat10::zeros(); np];
         self.hxu = vec![Mat10x5::zeros(); np];
@@ -158,11 +158,11 @@ impl StageRows {
         for (j, lin) in d.lin.iter().enumerate() {
             let mut n = 0;
             self.coef[j] = lin.contact.coef;
-            self.phx[j] = lin.contact.basis_x;
-            self.phu[j] = lin.contact.basis_u;
+            let (bx, bu) = (&lin.contact.basis_x, &lin.contact.basis_u);
+            self.phx[j] = std::array::from_fn(|i| std::array::from_fn(|k| bx[(i, k)]));
+            self.phu[j] = std::array::from_fn(|i| std::array::from_fn(|k| bu[(i, k)]));
             self.dsp[j] = (2..4).any(|i| {
-                self.phx[j].row(i).iter().any(|v| *v != 0.0)
-                    || self.phu[j].row(i).iter().any(|v| *v != 0.0)
+                self.phx[j][i].iter().any(|v| *v != 0.0) || self.phu[j][i].iter().any(|v| *v != 0.0)
             });
             for s in 0..SLOTS {
                 self.b[j][s] = -lin.contact.g[s];
