@@ -97,7 +97,8 @@ pub fn contact_forces(
 /// accelerations `acc` (and with `jac` their derivatives) of
 /// `forward_dynamics(_derivatives)` at `x` and `tau` in `phase`. The
 /// linearization of a stage takes them from its integrator's first
-/// evaluation, which is at the same point ([`Ocp::linearize_stage`]).
+/// evaluation, which is at the same point ([`Ocp::linearize_stage`]);
+/// the sines and cosines of θ are that evaluation's (`data.trig`).
 pub(super) fn contact_forces_at(
     model: &BipedModel,
     data: &BipedData,
@@ -112,10 +113,13 @@ pub(super) fn contact_forces_at(
     } else {
         Vector2::zeros()
     };
+    // the model evaluation at `x` left `sin θ_k`, `cos θ_k` in `data.trig`
+    let (sin, cos) = (&data.trig.sin, &data.trig.cos);
+    debug_assert!((0..5).all(|k| th[k].sin_cos() == (sin[k], cos[k])));
     let mut p = SMatrix::<f64, 2, 5>::zeros();
     let mut mp = Vector2::new(0.0, model.total_mass * model.g);
     for k in 0..5 {
-        let (s, c) = th[k].sin_cos();
+        let (s, c) = (sin[k], cos[k]);
         let (u1, u2) = (
             Vector2::new(c, -SIGMA[k] * s),
             Vector2::new(-s, -SIGMA[k] * c),
@@ -135,7 +139,7 @@ pub(super) fn contact_forces_at(
         let mut fth = p * data.dacc_dtheta;
         let mut fv = p * data.dacc_dthetadot;
         for k in 0..5 {
-            let (s, c) = th[k].sin_cos();
+            let (s, c) = (sin[k], cos[k]);
             let u2 = Vector2::new(-s, -SIGMA[k] * c);
             let u3 = Vector2::new(-c, SIGMA[k] * s);
             let col_th = fth.column(k) + (u2 * acc[k] + u3 * (thd[k] * thd[k])) * model.b[k];
