@@ -61,7 +61,10 @@ pub(super) struct StageRows {
     pub(super) s: Vec<Row8>,
     pub(super) l: Vec<Row8>,
     pub(super) w: Vec<Row8>,
+    /// the rows' residuals `r_s = a Δ − ξ + s − b` (and `r0 = s0 − ξ`):
+    /// evaluated once per interior point, then scaled by each step
     pub(super) rs: Vec<Row8>,
+    pub(super) rs_valid: bool,
     pub(super) ds: Vec<Row8>,
     pub(super) dl: Vec<Row8>,
     pub(super) corr: Vec<Row8>,
@@ -299,23 +302,35 @@ impl RiccatiQp {
                 r.l[j][s] = 1.0 / r.s[j][s];
             }
         }
+        r.rs_valid = false;
         ((r.nr + r.nsc) * self.np) as f64
     }
 
-    /// Residuals `r_s` of the rows and of `−ξ ≤ 0`; returns (Σ sλ, max |r_s|).
+    /// Residuals `r_s` of the rows and of `−ξ ≤ 0` (evaluated at the start,
+    /// then kept by [`Self::stage_rows_step`]); returns (Σ sλ, max |r_s|).
     pub(super) fn stage_rows_residuals(&mut self) -> (f64, f64) {
         let (mut mu, mut rmax) = (0.0, 0.0f64);
+        let fresh = !self.rows.rs_valid;
+        self.rows.rs_valid = true;
         for j in 0..self.np {
-            let du = self.stage_du(j);
-            let rr = self.rows.rows(j, &self.ipm.dx[j], &du, true);
+            let rr = if fresh {
+                let du = self.stage_du(j);
+                self.rows.rows(j, &self.ipm.dx[j], &du, true)
+            } else {
+                [0.0; SLOTS]
+            };
             let r = &mut self.rows;
             for s in (0..SLOTS).filter(|&s| r.on[s]) {
-                r.rs[j][s] = rr[s] + r.s[j][s];
+                if fresh {
+                    r.rs[j][s] = rr[s] + r.s[j][s];
+                }
                 rmax = rmax.max(r.rs[j][s].abs());
                 mu += r.s[j][s] * r.l[j][s];
             }
             for g in (0..3).filter(|&g| r.soft[g].is_some()) {
-                r.rs0[j][g] = r.s0[j][g] - r.xi[j][g];
+                if fresh {
+                    r.rs0[j][g] = r.s0[j][g] - r.xi[j][g];
+                }
                 rmax = rmax.max(r.rs0[j][g].abs());
                 mu += r.s0[j][g] * r.l0[j][g];
             }
@@ -455,6 +470,11 @@ impl RiccatiQp {
                 r.xi[j][g] += alpha * r.dxi[j][g];
                 r.s0[j][g] += alpha * r.ds0[j][g];
                 r.l0[j][g] += alpha * r.dl0[j][g];
+            }
+            // the rows are linear and `a δ − δξ + δs = −r_s`, `δs0 − δξ =
+            // −r0` (the directions): the residuals shrink by `1 − α`
+            for v in r.rs[j].iter_mut().chain(r.rs0[j].iter_mut()) {
+                *v *= 1.0 - alpha;
             }
         }
     }
