@@ -139,7 +139,11 @@ fn stage_rows_match_finite_differences_through_the_impact_map() {
 /// The rows' gradients are `coef` times the force basis (the Riccati
 /// interior point forms its Hessian blocks from the basis).
 fn assert_rows_in_force_basis(lin: &ContactLinearization, j: usize) {
-    let (gx, gu) = (lin.coef * lin.basis_x, lin.coef * lin.basis_u);
+    let k4 = lin.coef.fixed_columns::<4>(0);
+    let (gx, mut gu) = (k4 * lin.basis_x, k4 * lin.basis_u);
+    for r in 0..gu.nrows() {
+        gu[(r, 0)] += lin.coef[(r, 4)];
+    }
     let ex = (gx - lin.gx).amax();
     let eu = (gu - lin.gu).amax();
     assert!(

@@ -171,7 +171,11 @@ pub(super) fn contact_forces_at(
 
 /// Contact rows of one stage at the iterate: values of the eight slots and
 /// their gradients in the stage's start node `x_j` and its torque.
+/// (Cache-line aligned, so the stage linearizations that hold it keep the
+/// 64-byte stride they had before the force basis was added: the copies of
+/// their blocks cost the same instructions with and without contact.)
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(align(64))]
 pub struct ContactLinearization {
     /// Row values `g` (≤ 0 when met; −1 for an inert slot).
     pub g: SlotVec,
@@ -181,12 +185,13 @@ pub struct ContactLinearization {
     pub gu: SMatrix<f64, SLOTS, 5>,
     /// The rows in the basis of the forces: `g_r = Σ_i coef[(r, i)] v_i +
     /// c_r` with `v = (F_x, F_y, λ_x, λ_y, τ1)`, so the gradient of row r
-    /// is `Σ_i coef[(r, i)] (basis_x, basis_u)_i` (with the gradients).
+    /// is `Σ_{i<4} coef[(r, i)] (basis_x, basis_u)_i + coef[(r, 4)] (0, e_1ᵀ)`
+    /// (with the gradients).
     pub coef: SMatrix<f64, SLOTS, 5>,
-    /// `∂v/∂x_j` (through the impact map at an impact stage; the row of τ1 is 0).
-    pub basis_x: SMatrix<f64, 5, 10>,
-    /// `∂v/∂τ_{σ(j)}` (the row of τ1 is `e_1ᵀ`).
-    pub basis_u: SMatrix<f64, 5, 5>,
+    /// `∂(F_x, F_y, λ_x, λ_y)/∂x_j` (through the impact map at an impact stage).
+    pub basis_x: SMatrix<f64, 4, 10>,
+    /// `∂(F_x, F_y, λ_x, λ_y)/∂τ_{σ(j)}`.
+    pub basis_u: SMatrix<f64, 4, 5>,
 }
 
 impl Default for ContactLinearization {
@@ -338,9 +343,8 @@ impl Ocp {
                 out.gu[(r, 0)] += k[r][4];
             }
             out.coef = SMatrix::from_fn(|r, i| k[r][i]);
-            out.basis_x.fixed_rows_mut::<4>(0).copy_from(&bx);
-            out.basis_u.fixed_rows_mut::<4>(0).copy_from(&f.d_tau);
-            out.basis_u[(4, 0)] = 1.0;
+            out.basis_x = bx;
+            out.basis_u = f.d_tau;
         }
     }
 

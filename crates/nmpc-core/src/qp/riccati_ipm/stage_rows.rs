@@ -162,8 +162,16 @@ impl StageRows {
             let mut n = 0;
             self.coef[j] = lin.contact.coef;
             let (bx, bu) = (&lin.contact.basis_x, &lin.contact.basis_u);
-            self.phx[j] = std::array::from_fn(|i| std::array::from_fn(|k| bx[(i, k)]));
-            self.phu[j] = std::array::from_fn(|i| std::array::from_fn(|k| bu[(i, k)]));
+            // the fifth row: τ1's, (0, e_1ᵀ)
+            self.phx[j] = std::array::from_fn(|i| {
+                std::array::from_fn(|k| if i < 4 { bx[(i, k)] } else { 0.0 })
+            });
+            self.phu[j] = std::array::from_fn(|i| {
+                std::array::from_fn(|k| match i {
+                    4 => f64::from(u8::from(k == 0)),
+                    _ => bu[(i, k)],
+                })
+            });
             self.dsp[j] = (2..4).any(|i| {
                 self.phx[j][i].iter().any(|v| *v != 0.0) || self.phu[j][i].iter().any(|v| *v != 0.0)
             });
