@@ -225,6 +225,13 @@ impl RiccatiQp {
     /// dynamics terms `ct`: writes the direction to `ddu`, `ddx` and the
     /// dynamics multipliers to `pi`.
     pub(super) fn solve_vectors(&mut self) {
+        self.solve_direction();
+        self.dynamics_multipliers();
+    }
+
+    /// [`Self::solve_vectors`] without the dynamics multipliers (Mehrotra's
+    /// predictor: only its direction is used).
+    pub(super) fn solve_direction(&mut self) {
         let (np, nc) = (self.np, self.nc);
         self.fac.px[np] = self.dir.qt[np];
         self.fac.pu[np] = Vec5::zeros();
@@ -274,7 +281,12 @@ impl RiccatiQp {
                 + self.data.b[j] * self.dir.ddu[i]
                 + self.dir.ct[j];
         }
-        // multipliers of the dynamics rows: y_j = −∂V_{j+1}/∂x
+    }
+
+    /// The dynamics rows' multipliers of the direction in place:
+    /// `y_j = −∂V_{j+1}/∂x`.
+    fn dynamics_multipliers(&mut self) {
+        let (np, nc) = (self.np, self.nc);
         for j in 0..np {
             let n = j + 1;
             let g = if n < nc {

@@ -373,7 +373,7 @@ impl RiccatiQp {
         if self.rows.nr > 0 {
             self.stage_rows_clear_corrector();
         }
-        let amax_aff = self.newton_direction::<SOFT>(0.0).min(1.0);
+        let amax_aff = self.newton_direction::<SOFT, false>(0.0).min(1.0);
         let mut mu_aff = if self.rows.nr > 0 {
             self.stage_rows_affine(amax_aff)
         } else {
@@ -400,7 +400,7 @@ impl RiccatiQp {
         }
         mu_aff /= m;
         let sigma = (mu_aff / mu).clamp(0.0, 1.0).powi(3);
-        self.newton_direction::<SOFT>(sigma * mu)
+        self.newton_direction::<SOFT, true>(sigma * mu)
     }
 
     /// Move the iterate by `alpha` along the Newton direction; the dynamics
@@ -487,11 +487,16 @@ impl RiccatiQp {
     /// One Newton direction with the factorization in place, for the
     /// complementarity target `σμ` and the corrector terms in `corr_*`:
     /// `g̃ = HΔ + g + Cᵀ(Σ r_s − (corr − σμ)/s)`, then `δs = −r_s − Cδ`,
-    /// `δλ = −S⁻¹(λs + corr − σμ + Λ δs)`. Returns the largest step to the boundary.
-    fn newton_direction<const SOFT: bool>(&mut self, sigma_mu: f64) -> f64 {
+    /// `δλ = −S⁻¹(λs + corr − σμ + Λ δs)`; with `PI` the dynamics multipliers
+    /// `pi` too. Returns the largest step to the boundary.
+    fn newton_direction<const SOFT: bool, const PI: bool>(&mut self, sigma_mu: f64) -> f64 {
         self.newton_rhs::<SOFT>(sigma_mu);
         self.dir.ct.copy_from_slice(&self.ipm.rdyn);
-        self.solve_vectors();
+        if PI {
+            self.solve_vectors();
+        } else {
+            self.solve_direction();
+        }
         // with contact rows the largest step is not capped at 1 here, so that
         // `τ·amax ≥ 1` takes the full step (Mehrotra's `min(1, τ α_max)`) and
         // the defects and dual scale vanish at once; without them the step
