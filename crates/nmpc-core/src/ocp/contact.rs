@@ -97,7 +97,8 @@ pub fn contact_forces(
 /// accelerations `acc` (and with `jac` their derivatives) of
 /// `forward_dynamics(_derivatives)` at `x` and `tau` in `phase`. The
 /// linearization of a stage takes them from its integrator's first
-/// evaluation, which is at the same point ([`Ocp::linearize_stage`]).
+/// evaluation, which is at the same point ([`Ocp::linearize_stage`]);
+/// the sines and cosines of θ are that evaluation's (`data.trig`).
 pub(super) fn contact_forces_at(
     model: &BipedModel,
     data: &BipedData,
@@ -112,10 +113,13 @@ pub(super) fn contact_forces_at(
     } else {
         Vector2::zeros()
     };
+    // the model evaluation at `x` left `sin θ_k`, `cos θ_k` in `data.trig`
+    let (sin, cos) = (&data.trig.sin, &data.trig.cos);
+    debug_assert!((0..5).all(|k| th[k].sin_cos() == (sin[k], cos[k])));
     let mut p = SMatrix::<f64, 2, 5>::zeros();
     let mut mp = Vector2::new(0.0, model.total_mass * model.g);
     for k in 0..5 {
-        let (s, c) = th[k].sin_cos();
+        let (s, c) = (sin[k], cos[k]);
         let (u1, u2) = (
             Vector2::new(c, -SIGMA[k] * s),
             Vector2::new(-s, -SIGMA[k] * c),
@@ -135,7 +139,7 @@ pub(super) fn contact_forces_at(
         let mut fth = p * data.dacc_dtheta;
         let mut fv = p * data.dacc_dthetadot;
         for k in 0..5 {
-            let (s, c) = th[k].sin_cos();
+            let (s, c) = (sin[k], cos[k]);
             let u2 = Vector2::new(-s, -SIGMA[k] * c);
             let u3 = Vector2::new(-c, SIGMA[k] * s);
             let col_th = fth.column(k) + (u2 * acc[k] + u3 * (thd[k] * thd[k])) * model.b[k];
@@ -167,7 +171,11 @@ pub(super) fn contact_forces_at(
 
 /// Contact rows of one stage at the iterate: values of the eight slots and
 /// their gradients in the stage's start node `x_j` and its torque.
+/// (Cache-line aligned, so the stage linearizations that hold it keep the
+/// 64-byte stride they had before the force basis was added: the copies of
+/// their blocks cost the same instructions with and without contact.)
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(align(64))]
 pub struct ContactLinearization {
     /// Row values `g` (≤ 0 when met; −1 for an inert slot).
     pub g: SlotVec,
@@ -175,6 +183,15 @@ pub struct ContactLinearization {
     pub gx: SMatrix<f64, SLOTS, 10>,
     /// `∂g/∂τ_{σ(j)}`.
     pub gu: SMatrix<f64, SLOTS, 5>,
+    /// The rows in the basis of the forces: `g_r = Σ_i coef[(r, i)] v_i +
+    /// c_r` with `v = (F_x, F_y, λ_x, λ_y, τ1)`, so the gradient of row r
+    /// is `Σ_{i<4} coef[(r, i)] (basis_x, basis_u)_i + coef[(r, 4)] (0, e_1ᵀ)`
+    /// (with the gradients).
+    pub coef: SMatrix<f64, SLOTS, 5>,
+    /// `∂(F_x, F_y, λ_x, λ_y)/∂x_j` (through the impact map at an impact stage).
+    pub basis_x: SMatrix<f64, 4, 10>,
+    /// `∂(F_x, F_y, λ_x, λ_y)/∂τ_{σ(j)}`.
+    pub basis_u: SMatrix<f64, 4, 5>,
 }
 
 impl Default for ContactLinearization {
@@ -183,6 +200,9 @@ impl Default for ContactLinearization {
             g: SlotVec::zeros(),
             gx: SMatrix::zeros(),
             gu: SMatrix::zeros(),
+            coef: SMatrix::zeros(),
+            basis_x: SMatrix::zeros(),
+            basis_u: SMatrix::zeros(),
         }
     }
 }
@@ -312,14 +332,19 @@ impl Ocp {
         if jac {
             let km = SMatrix::<f64, SLOTS, 4>::from_fn(|r, i| k[r][i]);
             let mut gx = km * f.d_x;
+            let mut bx = f.d_x;
             if let Some(d) = d_impact {
                 gx *= d;
+                bx *= d;
             }
             out.gx = gx;
             out.gu = km * f.d_tau;
             for r in 0..SLOTS {
                 out.gu[(r, 0)] += k[r][4];
             }
+            out.coef = SMatrix::from_fn(|r, i| k[r][i]);
+            out.basis_x = bx;
+            out.basis_u = f.d_tau;
         }
     }
 
