@@ -24,7 +24,8 @@
 //! Riccati warm start) — or, without
 //! one, the farthest row the dynamics-only step of the equality shortcut
 //! violated. A wrong guess is corrected by primal-dual active-set rounds
-//! (add the farthest violated row, drop the rows with a negative
+//! (add the farthest violated row — and the farthest of each other stage
+//! that has a torque of its own — drop the rows with a negative
 //! multiplier), an equality QP each, up to [`ROUNDS`] of them; when that
 //! fails (a round's guess inconsistent or dependent, a violated limit row,
 //! the rounds spent) the interior point solves the QP as before and its
@@ -56,11 +57,6 @@ pub(super) const ROUNDS: usize = 8;
 /// (dependent or inconsistent guessed rows) is a wrong guess.
 const MAX_ITER: u32 = 1;
 
-/// Violated rows added to the guess per round, the farthest first (more at
-/// once made the guess inconsistent more often: the contact rows of the
-/// stages that share the last torque are nearly dependent).
-const MAX_ADD: usize = 1;
-
 /// The active-set shortcut's state: the guess, the kept active set, and the
 /// zero-cone clarabel solver of the equality QPs.
 #[derive(Default)]
@@ -90,6 +86,9 @@ pub(super) struct ActiveSet {
     cand: Vec<(f64, usize)>,
     /// `‖a_i‖₂` of every inequality row of the QP being solved.
     norms: Vec<f64>,
+    /// Rows the shifted guess holds at the blocking's first stage
+    /// ([`ActiveSet::hold_blocking_start`]) until its first equality QP.
+    held: Vec<usize>,
 }
 
 /// Whether inequality row `i` (index `me + i`) of layout `l` is a `ξ ≥ 0` row.
@@ -173,17 +172,39 @@ impl ActiveSet {
         self.ensure_slacks(l, a);
         let me = l.dyn_rows();
         self.on.resize(l.m() - me, false);
+        self.held.clear();
         if super::nearer_alignment(u, &self.u_next) == 0 {
             self.on.copy_from_slice(&self.kept);
         } else {
             for i in 0..self.on.len() {
                 self.on[i] = self.kept[l.shifted_row(me + i) - me];
             }
+            self.hold_blocking_start(l);
         }
         self.fix_slacks();
         self.cand.clear();
         // an active limit row is outside the equality QP's pattern
         !self.on[..skipped(l)].contains(&true) && self.has_rows(l)
+    }
+
+    /// After the shift, the contact rows of the first stage that shares the
+    /// last torque (stage `nc − 1`, when `nc < np`) also keep their own
+    /// state: that torque is held by its earliest stage's rows, which the
+    /// shift moves to stage `nc − 2` (with a torque of its own), so a row
+    /// active there was found missing from the shifted guess tick after
+    /// tick on the bench's replay (one more equality QP each time).
+    fn hold_blocking_start(&mut self, l: &QpLayout) {
+        if l.nr == 0 || l.nc >= l.np {
+            return;
+        }
+        let first = l.contact_rows() - l.dyn_rows() + l.nr * (l.nc - 1);
+        self.held.clear();
+        for i in first..first + l.nr {
+            if self.kept[i] && !self.on[i] {
+                self.on[i] = true;
+                self.held.push(i);
+            }
+        }
     }
 
     /// The guess from the inequality-row values `rows` of the dynamics-only
@@ -197,6 +218,7 @@ impl ActiveSet {
         b_ineq: &[f64],
     ) -> bool {
         self.ensure_slacks(l, a);
+        self.held.clear();
         let me = l.dyn_rows();
         self.on.clear();
         self.on.extend((0..rows.len()).map(|i| is_pin(l, me, i)));
@@ -209,15 +231,30 @@ impl ActiveSet {
         self.add_farthest(l) && self.has_rows(l)
     }
 
-    /// Add the [`MAX_ADD`] farthest candidates to the guess; false if one
-    /// of them is a limit row.
+    /// Add the farthest candidate to the guess, and the farthest contact row
+    /// of every other stage before `nc − 1` (each such stage has a torque of
+    /// its own); false if the farthest is a limit row. The rows of the stages
+    /// from `nc − 1` on share the last torque and are nearly dependent: adding
+    /// several of them at once made the guess inconsistent, so only the
+    /// farthest of them is added (docs/contact-constraints.md, "Speed",
+    /// session 7).
     fn add_farthest(&mut self, l: &QpLayout) -> bool {
         self.cand.sort_by(|x, y| y.0.total_cmp(&x.0));
-        for &(_, i) in self.cand.iter().take(MAX_ADD) {
-            if i < skipped(l) {
-                return false;
+        let Some(&(_, i0)) = self.cand.first() else {
+            return true;
+        };
+        if i0 < skipped(l) {
+            return false;
+        }
+        self.on[i0] = true;
+        let c0 = l.contact_rows() - l.dyn_rows();
+        let stage = |i: usize| (i >= c0 && i < c0 + l.nr * l.np).then(|| (i - c0) / l.nr);
+        let mut used: Vec<usize> = stage(i0).into_iter().collect();
+        for &(_, i) in &self.cand[1..] {
+            if let Some(j) = stage(i).filter(|&j| j + 1 < l.nc && !used.contains(&j)) {
+                used.push(j);
+                self.on[i] = true;
             }
-            self.on[i] = true;
         }
         true
     }
@@ -259,8 +296,17 @@ impl ActiveSet {
             let (solved, it) = self.solve_equality((p, q, a, b), l, s);
             iters += it;
             if !solved {
-                return (false, iters);
+                if self.held.is_empty() {
+                    return (false, iters);
+                }
+                // the held rows made the guess inconsistent: the plain shift
+                for &i in &self.held {
+                    self.on[i] = false;
+                }
+                self.held.clear();
+                continue;
             }
+            self.held.clear();
             match self.correct(a, b, l, s.qp_tol) {
                 Check::Optimal => {
                     let x = &self.solver.as_ref().expect("solver").solution.x;
@@ -352,7 +398,7 @@ impl ActiveSet {
 
     /// Check the equality QP's solution against the full QP: drop every
     /// guessed row whose multiplier is below `−tol·max(1, ‖y‖∞)`, and add
-    /// the [`MAX_ADD`] farthest rows outside the guess that it violates
+    /// rows outside the guess that it violates ([`ActiveSet::add_farthest`])
     /// (beyond `tol·max(1, |b_i|)`; far: by the distance to the row's
     /// hyperplane).
     fn correct(&mut self, a: &CscMatrix<f64>, b: &[f64], l: &QpLayout, tol: f64) -> Check {
