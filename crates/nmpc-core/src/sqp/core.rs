@@ -417,6 +417,7 @@ impl<Q: QpSubsolver> OptimizerBackend for SqpCore<Q> {
         let t_start = Instant::now();
         self.check_supported(ocp)?;
         self.ensure_workspace(ocp);
+        self.trial.forget();
         let s = self.settings.clone();
         let np = ocp.np();
         if !self.cold_start_if_unfit(ocp, it) && it.lambda_dyn.len() == np && self.y_valid {

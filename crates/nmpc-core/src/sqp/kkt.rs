@@ -302,6 +302,10 @@ pub(crate) struct LineSearch {
     pub(crate) x: Vec<Vec10>,
     /// Defects at the trial point.
     pub(crate) gaps: Vec<Vec10>,
+    /// `(tracking cost, penalty)` at the trial point `(u, x)`, when the last
+    /// trial evaluated them: the SQP's next iterate is usually that point
+    /// (bit for bit), whose costs the next line search then reuses.
+    at_trial: Option<(f64, f64)>,
 }
 
 impl LineSearch {
@@ -311,6 +315,22 @@ impl LineSearch {
             u: vec![Vec5::zeros(); nc],
             x: vec![Vec10::zeros(); np],
             gaps: vec![Vec10::zeros(); np],
+            at_trial: None,
+        }
+    }
+
+    /// Forget the last trial's costs (at the start of every solve: the
+    /// problem may have changed, the point not).
+    pub(crate) fn forget(&mut self) {
+        self.at_trial = None;
+    }
+
+    /// `(tracking cost, penalty)` at `(u, x)`: those of the last trial when it
+    /// is the same point bit for bit, else evaluated.
+    fn costs_at(&self, ocp: &Ocp, u: &[Vec5], x: &[Vec10]) -> (f64, f64) {
+        match self.at_trial {
+            Some(c) if same_bits(&self.u, u) && same_bits(&self.x, x) => c,
+            _ => (ocp.tracking_cost(u, x), ocp.penalty(u, x)),
         }
     }
 
@@ -332,20 +352,23 @@ impl LineSearch {
         let du = |i: usize| step.du[i];
         let dx = |j: usize| step.dx[j];
         let mut alpha = 1.0;
-        let f0 = ocp.cost(u, x);
+        // `ocp.cost` is `tracking_cost + penalty`, summed in this order
+        let (track0, pen0) = self.costs_at(ocp, u, x);
+        let f0 = track0 + pen0;
         let inf0 = infeasibility_l1(ocp, u, x, gaps);
         let phi0 = f0 + mu * inf0;
         // the soft penalty is convex along the step and the QP's
         // slacks bound the excess at the full step, so
         // P(α) ≤ P(0) + α (P_qp − P(0)): a valid model decrease
         let pen_step = if ocp.has_soft() || ocp.soft_contact_groups().next().is_some() {
-            qp_slack_penalty(ocp, &step.xi) - ocp.penalty(u, x)
+            qp_slack_penalty(ocp, &step.xi) - pen0
         } else {
             0.0
         };
         let grad_dz = grad_dot_step(ocp, u, x, &step.du, &step.dx) + pen_step;
         let dphi = grad_dz - mu * inf0;
         loop {
+            self.at_trial = None;
             for i in 0..nc {
                 self.u[i] = u[i] + du(i) * alpha;
             }
@@ -366,7 +389,12 @@ impl LineSearch {
             }
             *evals += np;
             if ok && all_finite(&self.gaps) {
-                let f = ocp.cost(&self.u, &self.x);
+                let c = (
+                    ocp.tracking_cost(&self.u, &self.x),
+                    ocp.penalty(&self.u, &self.x),
+                );
+                self.at_trial = Some(c);
+                let f = c.0 + c.1;
                 let inf = infeasibility_l1(ocp, &self.u, &self.x, &self.gaps);
                 let phi = f + mu * inf;
                 if phi <= phi0 + s.armijo * alpha * dphi.min(0.0) || alpha <= s.min_step {
@@ -379,6 +407,19 @@ impl LineSearch {
         }
         alpha
     }
+}
+
+/// Whether two vector sequences are equal bit for bit.
+fn same_bits<const N: usize>(
+    a: &[nalgebra::SVector<f64, N>],
+    b: &[nalgebra::SVector<f64, N>],
+) -> bool {
+    a.len() == b.len()
+        && a.iter().zip(b).all(|(p, q)| {
+            p.iter()
+                .zip(q.iter())
+                .all(|(v, w)| v.to_bits() == w.to_bits())
+        })
 }
 
 #[cfg(test)]
