@@ -1,5 +1,5 @@
 //! The `sqp` backend: convergence, KKT residual, limits, infeasibility, NaN,
-//! time budget, warm start, in-place QP updates.
+//! time budget, warm start, in-place QP updates, the line search's kept costs.
 
 mod common;
 
@@ -376,4 +376,27 @@ fn equality_shortcut_reaches_the_same_optimum_as_the_full_qp() {
         }
         assert!((f.max_slack - s.max_slack).abs() < 1e-8, "{what}");
     }
+}
+
+#[test]
+fn a_new_problem_at_the_same_point_does_not_reuse_the_line_search_costs() {
+    // the line search keeps the costs of its last trial point, which is the
+    // returned iterate; a second problem solved from that very point (here
+    // with 100× the weights) must evaluate its own
+    let a = common::across_touchdown(12, 6, 4);
+    let mut b = a.clone();
+    b.w1 *= 100.0;
+    b.w2 *= 100.0;
+    let s = common::sqp_converged();
+    let mut reused = SqpBackend::new(s.clone());
+    let mut it = Iterate::default();
+    reused.solve(&a, &mut it).unwrap();
+    let mut it_fresh = it.clone();
+    reused.reset();
+    let r1 = reused.solve(&b, &mut it).unwrap();
+    let r2 = SqpBackend::new(s).solve(&b, &mut it_fresh).unwrap();
+    assert_eq!(r1.status, r2.status);
+    assert_eq!(r1.iterations, r2.iterations);
+    assert_eq!(r1.cost.to_bits(), r2.cost.to_bits());
+    assert_eq!(it.u, it_fresh.u);
 }
