@@ -310,7 +310,7 @@ impl<Q: QpSubsolver> SqpCore<Q> {
             it.lambda_dyn.resize(np, Vec10::zeros());
             it.lambda_dyn[j] = Vec10::from_fn(|r, _| self.y[10 * j + r]);
         }
-        let cost = ocp.cost(&it.u, &it.x);
+        let cost = self.trial.cost_at(ocp, &it.u, &it.x);
         let mut status = status;
         if !cost.is_finite() || !max_viol.is_finite() {
             status = SolveStatus::NumericalFailure;

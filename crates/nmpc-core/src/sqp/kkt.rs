@@ -325,6 +325,12 @@ impl LineSearch {
         self.at_trial = None;
     }
 
+    /// `ocp.cost(u, x)`, from the last trial's costs when it is that point.
+    pub(crate) fn cost_at(&self, ocp: &Ocp, u: &[Vec5], x: &[Vec10]) -> f64 {
+        let (track, pen) = self.costs_at(ocp, u, x);
+        track + pen
+    }
+
     /// `(tracking cost, penalty)` at `(u, x)`: those of the last trial when it
     /// is the same point bit for bit, else evaluated.
     fn costs_at(&self, ocp: &Ocp, u: &[Vec5], x: &[Vec10]) -> (f64, f64) {
