@@ -310,7 +310,7 @@ impl<Q: QpSubsolver> SqpCore<Q> {
             it.lambda_dyn.resize(np, Vec10::zeros());
             it.lambda_dyn[j] = Vec10::from_fn(|r, _| self.y[10 * j + r]);
         }
-        let cost = ocp.cost(&it.u, &it.x);
+        let cost = self.trial.cost_at(ocp, &it.u, &it.x);
         let mut status = status;
         if !cost.is_finite() || !max_viol.is_finite() {
             status = SolveStatus::NumericalFailure;
@@ -417,6 +417,7 @@ impl<Q: QpSubsolver> OptimizerBackend for SqpCore<Q> {
         let t_start = Instant::now();
         self.check_supported(ocp)?;
         self.ensure_workspace(ocp);
+        self.trial.forget();
         let s = self.settings.clone();
         let np = ocp.np();
         if !self.cold_start_if_unfit(ocp, it) && it.lambda_dyn.len() == np && self.y_valid {
