@@ -418,21 +418,17 @@ impl RiccatiQp {
                     dxi = num / dg + r.exi[j][g];
                     r.dxi[j][g] = dxi;
                     let ds = dxi - r.rs0[j][g];
-                    let rc = r.l0[j][g] * r.s0[j][g] + r.corr0[j][g] - sigma_mu;
-                    let dl = -(rc + r.l0[j][g] * ds) / r.s0[j][g];
+                    let (s0, l0) = (r.s0[j][g], r.l0[j][g]);
+                    let dl = pair_step(s0, l0, r.corr0[j][g], ds, sigma_mu, &mut amax);
                     r.ds0[j][g] = ds;
                     r.dl0[j][g] = dl;
-                    amax = limit(amax, r.s0[j][g], ds);
-                    amax = limit(amax, r.l0[j][g], dl);
                 }
                 for &s in &gs[..n] {
                     let ds = -r.rs[j][s] - (ad[s] - dxi);
-                    let rc = r.l[j][s] * r.s[j][s] + r.corr[j][s] - sigma_mu;
-                    let dl = -(rc + r.l[j][s] * ds) / r.s[j][s];
+                    let (sv, lv) = (r.s[j][s], r.l[j][s]);
+                    let dl = pair_step(sv, lv, r.corr[j][s], ds, sigma_mu, &mut amax);
                     r.ds[j][s] = ds;
                     r.dl[j][s] = dl;
-                    amax = limit(amax, r.s[j][s], ds);
-                    amax = limit(amax, r.l[j][s], dl);
                 }
             }
         }
@@ -529,6 +525,17 @@ impl RiccatiQp {
         }
         f
     }
+}
+
+/// The multiplier's step of one slack–multiplier pair `(s, λ)` with slack
+/// step `ds`: `δλ = −(λs + corr − σμ + λ δs)/s`; lowers `amax` so that both
+/// stay positive.
+#[inline]
+fn pair_step(s: f64, l: f64, corr: f64, ds: f64, sigma_mu: f64, amax: &mut f64) -> f64 {
+    let rc = l * s + corr - sigma_mu;
+    let dl = -(rc + l * ds) / s;
+    *amax = limit(limit(*amax, s, ds), l, dl);
+    dl
 }
 
 /// `amax` lowered so that `v + α dv` stays positive.
