@@ -167,15 +167,18 @@ impl QpLayout {
 mod tests {
     use super::QpLayout;
 
+    /// Every block present, each a different size.
+    const LAYOUT: QpLayout = QpLayout {
+        np: 7,
+        nc: 3,
+        ns: 2,
+        nr: 4,
+        nsc: 1,
+    };
+
     #[test]
     fn blocks_tile_the_rows_and_columns() {
-        let l = QpLayout {
-            np: 7,
-            nc: 3,
-            ns: 2,
-            nr: 4,
-            nsc: 1,
-        };
+        let l = LAYOUT;
         assert_eq!(l.x_col(), 15);
         assert_eq!(l.xi_col(), 15 + 70);
         assert_eq!(l.q_upper(), l.dyn_rows());
@@ -192,13 +195,7 @@ mod tests {
 
     #[test]
     fn a_shifted_row_is_the_same_constraint_one_stage_later() {
-        let l = QpLayout {
-            np: 7,
-            nc: 3,
-            ns: 2,
-            nr: 4,
-            nsc: 1,
-        };
+        let l = LAYOUT;
         // q upper, node 2, limit 3 -> node 3; the last node stays
         assert_eq!(
             l.shifted_row(l.q_upper() + 5 * 2 + 3),
