@@ -38,7 +38,9 @@
 //! NLopt's SLSQP reaches the same optimum: cost within 1e-4 relative,
 //! torques within `SLSQP_TAU_TOL`, violation ≤ 1e-6.
 
+mod common;
 use biped_model::{relative_angles, Phase};
+use common::max_gap;
 use nmpc_core::prediction::{split, PredictionWorkspace};
 use nmpc_core::*;
 
@@ -173,11 +175,7 @@ fn sqp_converges_on_every_fixture() {
             "{name}: cost {} vs rollout {c}",
             r.cost
         );
-        let dx =
-            it.x.iter()
-                .zip(&xs)
-                .map(|(a, b)| (a - b).amax())
-                .fold(0.0, f64::max);
+        let dx = max_gap(&it.x, &xs);
         assert!(
             dx <= 1e-6,
             "{name}: states differ from the rollout by {dx:e}"
@@ -249,12 +247,7 @@ fn slsqp_reaches_the_same_optimum() {
         let mut itn = Iterate::default();
         let rn = nl.solve(&ocp, &mut itn).unwrap();
         let rel = (rs.cost - rn.cost).abs() / rs.cost.abs();
-        let dtau = its
-            .u
-            .iter()
-            .zip(&itn.u)
-            .map(|(a, b)| (a - b).amax())
-            .fold(0.0, f64::max);
+        let dtau = max_gap(&its.u, &itn.u);
         report += &format!(
             "{name}: slsqp {} cost rel diff {rel:.2e}, max |dtau| {dtau:.3e} N m, violation {:.1e}\n",
             rn.status.as_str(),
@@ -306,12 +299,7 @@ fn riccati_reaches_the_same_optimum_as_sqp() {
             "{name}: violation {}",
             rr.max_violation
         );
-        let dtau = its
-            .u
-            .iter()
-            .zip(&it.u)
-            .map(|(a, b)| (a - b).amax())
-            .fold(0.0, f64::max);
+        let dtau = max_gap(&its.u, &it.u);
         assert!(
             dtau <= RICCATI_TAU_TOL,
             "{name}: torques differ by {dtau:e} N m"

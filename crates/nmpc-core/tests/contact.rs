@@ -4,7 +4,9 @@
 //! and the solved problem with active contact rows, hard and soft, for every
 //! backend that supports them.
 
+mod common;
 use biped_model::{generalized_to_actuator, BipedData, BipedModel, ModelParams, Phase, Vec5};
+use common::max_gap;
 use nmpc_core::ocp::contact::{contact_forces, ContactLinearization, SLOT_INFO};
 use nmpc_core::prediction::{join, PredictionWorkspace};
 use nmpc_core::*;
@@ -498,11 +500,7 @@ fn backends_agree_on_instances_with_active_contact_rows() {
                 r.cost,
                 r0.cost
             );
-            let du =
-                it.u.iter()
-                    .zip(&it0.u)
-                    .map(|(a, b)| (a - b).amax())
-                    .fold(0.0f64, f64::max);
+            let du = max_gap(&it.u, &it0.u);
             assert!(du <= 1e-4, "{name}: {bname} torques differ by {du:e} N m");
         }
     }
@@ -608,12 +606,7 @@ fn a_warm_started_riccati_solve_reaches_the_cold_optimum() {
             r.cost,
             r0.cost
         );
-        let du = warm
-            .u
-            .iter()
-            .zip(&cold.u)
-            .map(|(a, b)| (a - b).amax())
-            .fold(0.0f64, f64::max);
+        let du = max_gap(&warm.u, &cold.u);
         assert!(du <= 1e-6, "{soft:?}: torques differ by {du:e} N m");
     }
 }
@@ -680,12 +673,7 @@ fn the_active_set_shortcut_reaches_the_interior_points_optimum_with_fewer_iterat
             ra.cost,
             ri.cost
         );
-        let du = it_a
-            .u
-            .iter()
-            .zip(&it_i.u)
-            .map(|(a, b)| (a - b).amax())
-            .fold(0.0f64, f64::max);
+        let du = max_gap(&it_a.u, &it_i.u);
         assert!(du <= 1e-5, "{name} {g:?}: torques differ by {du:e} N m");
         assert!(
             2 * ra.qp_iterations < ri.qp_iterations,
@@ -711,10 +699,6 @@ fn a_warm_solve_from_the_optimum_keeps_its_active_set() {
     let r2 = backend.solve(&ocp, &mut it).unwrap();
     assert_eq!(r2.status, SolveStatus::Converged);
     assert_eq!(r2.qp_iterations, 0, "{r2:?}");
-    let du =
-        it.u.iter()
-            .zip(&u1)
-            .map(|(a, b)| (a - b).amax())
-            .fold(0.0f64, f64::max);
+    let du = max_gap(&it.u, &u1);
     assert!(du <= 1e-6, "{du:e}");
 }

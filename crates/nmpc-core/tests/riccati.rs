@@ -2,6 +2,7 @@
 //! and without active limits, in DSP and across a touchdown.
 
 mod common;
+use common::max_gap;
 
 use biped_model::{relative_angles, Phase};
 use nmpc_core::prediction::split;
@@ -321,18 +322,8 @@ fn soft_qp_step_slacks_and_multipliers_match_clarabel() {
                 .map(|(x, y)| (x - y).abs())
                 .fold(0.0, f64::max)
         };
-        let du = sa
-            .du
-            .iter()
-            .zip(&sb.du)
-            .map(|(a, b)| (a - b).amax())
-            .fold(0.0, f64::max);
-        let dx = sa
-            .dx
-            .iter()
-            .zip(&sb.dx)
-            .map(|(a, b)| (a - b).amax())
-            .fold(0.0, f64::max);
+        let du = max_gap(&sa.du, &sb.du);
+        let dx = max_gap(&sa.dx, &sb.dx);
         let (dxi, dy) = (d(&sa.xi, &sb.xi), d(&sa.y, &sb.y));
         let ymax = sa.y.iter().fold(1.0f64, |m, v| m.max(v.abs()));
         // the QP tolerance (1e-9, both solvers) leaves ~1e-5 N m on the

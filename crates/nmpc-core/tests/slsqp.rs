@@ -3,6 +3,7 @@
 #![cfg(feature = "slsqp")]
 
 mod common;
+use common::max_gap;
 
 use biped_model::{relative_angles, Phase};
 use nmpc_core::prediction::{split, PredictionWorkspace};
@@ -169,12 +170,7 @@ fn slsqp_and_sqp_agree_with_active_soft_limits() {
         let mut itn = Iterate::default();
         let rn = nl.solve(&ocp, &mut itn).unwrap();
         let rel = (rs.cost - rn.cost).abs() / rs.cost.abs().max(1e-12);
-        let dtau = its
-            .u
-            .iter()
-            .zip(&itn.u)
-            .map(|(a, b)| (a - b).amax())
-            .fold(0.0, f64::max);
+        let dtau = max_gap(&its.u, &itn.u);
         log += &format!(
             "{name}: sqp {} slsqp {}, cost rel diff {rel:.2e}, max |dtau| {dtau:.2e} N m, \
              slack sqp {:.3e} slsqp {:.3e}\n",

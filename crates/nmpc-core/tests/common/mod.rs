@@ -91,3 +91,15 @@ pub fn across_touchdown(np: usize, nc: usize, k: usize) -> Ocp {
     ocp.x0 = join(&th0, &v0);
     ocp
 }
+
+/// The largest entry of `a_k − b_k` over two sequences of vectors (torques,
+/// states, directions): how far two solutions are apart.
+pub fn max_gap<const N: usize>(
+    a: &[nalgebra::SVector<f64, N>],
+    b: &[nalgebra::SVector<f64, N>],
+) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p - q).amax())
+        .fold(0.0, f64::max)
+}
