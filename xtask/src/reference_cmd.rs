@@ -152,32 +152,16 @@ fn load(path: &Path) -> Result<Inputs, CmdError> {
         });
     }
     let model = file.model.unwrap_or_default();
-    let init = match file.initial_state {
-        InitialStateSpec::Explicit(x) => x,
-        InitialStateSpec::Periodic => periodic_start(&shown, &model, &file.gait)?,
-    };
+    let init = file
+        .initial_state
+        .resolve(&model, &file.gait)
+        .map_err(|(field, e)| {
+            CmdError::usage(format!("--scenario `{shown}`: field `{field}`: {e}"))
+        })?;
     Ok(Inputs {
         model,
         gait: file.gait,
         init,
-    })
-}
-
-/// `initial_state: Periodic` (walker-sim's scenario form): the gait's own
-/// periodic start of double support.
-fn periodic_start(
-    shown: &str,
-    model: &ModelParams,
-    gait: &GaitParams,
-) -> Result<InitialState, CmdError> {
-    let bad = |e: &dyn std::fmt::Display| {
-        CmdError::usage(format!("--scenario `{shown}`: field `initial_state`: {e}"))
-    };
-    let m = BipedModel::new(*model).map_err(|e| bad(&e))?;
-    InitialState::periodic(&m, gait).map_err(|e| {
-        bad(&format!(
-            "`Periodic`: the gait has no periodic start of double support: {e}"
-        ))
     })
 }
 

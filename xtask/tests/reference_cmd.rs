@@ -229,6 +229,22 @@ fn a_periodic_initial_state_starts_at_the_gaits_periodic_start() {
     let o = xtask(&["reference", "--scenario", path.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("initial_state"), "{}", stderr(&o));
+    // a gait with no periodic start (a hip too high for the legs) is
+    // refused the way walk refuses it, naming the field and the gait's cause
+    let path = temp_file(
+        "periodic-unreachable.ron",
+        &format!(
+            "(\n    {},\n    initial_state: Periodic,\n)\n",
+            GAIT.replace("hip_height: 0.58", "hip_height: 1.5")
+        ),
+    );
+    let o = xtask(&["reference", "--scenario", path.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("field `initial_state`") && e.contains("gait: `hip_height` = 1.5"),
+        "{e}"
+    );
 }
 
 /// A complete scenario is read by walker-sim's loader: scenarios/paper.ron

@@ -343,7 +343,10 @@ impl Scenario {
     /// else the explicit state.
     pub fn initial_state_spec(&self) -> InitialStateSpec {
         let periodic = self.periodic_start
-            && file::periodic_start(&self.model, &self.gait).ok() == Some(self.initial_state);
+            && InitialStateSpec::Periodic
+                .resolve(&self.model, &self.gait)
+                .ok()
+                == Some(self.initial_state);
         if periodic {
             InitialStateSpec::Periodic
         } else {

@@ -116,10 +116,23 @@ pub(super) type ResolveError = (&'static str, String);
 
 /// The periodic start of `gait` for `model`, or why there is none (the
 /// gait's own error when the gait is invalid, else the inverse kinematics').
-pub(super) fn periodic_start(
-    model: &ModelParams,
-    gait: &GaitParams,
-) -> Result<InitialState, ResolveError> {
+impl InitialStateSpec {
+    /// The initial state this spec gives for `model` and `gait` (`Periodic`:
+    /// the gait's periodic start of double support); an error names the
+    /// field that makes it impossible (`model` or `initial_state`) and why.
+    pub fn resolve(
+        self,
+        model: &ModelParams,
+        gait: &GaitParams,
+    ) -> Result<InitialState, (&'static str, String)> {
+        match self {
+            InitialStateSpec::Explicit(s) => Ok(s),
+            InitialStateSpec::Periodic => periodic_start(model, gait),
+        }
+    }
+}
+
+fn periodic_start(model: &ModelParams, gait: &GaitParams) -> Result<InitialState, ResolveError> {
     let m = BipedModel::new(*model).map_err(|e| ("model", e.to_string()))?;
     InitialState::periodic(&m, gait).map_err(|e| {
         let cause = match gait.validate(&m) {
@@ -136,10 +149,8 @@ pub(super) fn periodic_start(
 impl ScenarioFile {
     /// The scenario with `initial_state` resolved (not yet validated).
     pub(super) fn resolve(self) -> Result<Scenario, ResolveError> {
-        let (initial_state, periodic_start) = match self.initial_state {
-            InitialStateSpec::Explicit(s) => (s, false),
-            InitialStateSpec::Periodic => (periodic_start(&self.model, &self.gait)?, true),
-        };
+        let periodic_start = self.initial_state == InitialStateSpec::Periodic;
+        let initial_state = self.initial_state.resolve(&self.model, &self.gait)?;
         Ok(Scenario {
             name: self.name,
             description: self.description,
