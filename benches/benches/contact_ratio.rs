@@ -83,11 +83,16 @@ fn paired(
 
 fn main() {
     // `cargo bench` passes `--bench` (and any filter): nothing to choose here
-    let rounds: usize = std::env::var("BIPED_RATIO_ROUNDS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .filter(|&n| n > 0)
-        .unwrap_or(20);
+    let rounds = match std::env::var("BIPED_RATIO_ROUNDS") {
+        Err(_) => 20,
+        Ok(v) => match v.parse::<usize>() {
+            Ok(n) if n > 0 => n,
+            _ => {
+                eprintln!("BIPED_RATIO_ROUNDS must be a whole number ≥ 1, got `{v}`");
+                std::process::exit(2);
+            }
+        },
+    };
     let paper = record();
     let walk = record_walk();
     let walk_groups = walk.settings.contact;
